@@ -1,0 +1,62 @@
+"""Exception hierarchy.
+
+Every error a user can provoke is a :class:`GeardynError`; the CLI turns a
+:class:`ConfigError` into exit status 2 and a :class:`NumericalError` into exit status 3,
+each as one line on stderr.
+"""
+
+from __future__ import annotations
+
+
+class GeardynError(Exception):
+    """Base class of all geardyn errors."""
+
+
+class ConfigError(GeardynError, ValueError):
+    """Invalid input: a parameter, option or file that breaks a stated rule.
+
+    The message names the parameter, the rule and the offending value.
+    """
+
+
+class NumericalError(GeardynError, RuntimeError):
+    """A numerical procedure failed (no convergence, blow-up, non-finite values)."""
+
+
+class ConvergenceError(NumericalError):
+    """Newton (or a corrector) did not converge.
+
+    Attributes
+    ----------
+    residual:
+        Norm of the last residual.
+    iterations:
+        Number of iterations taken.
+    where:
+        A short description of the point that failed (e.g. ``"omega=1.234"``).
+    """
+
+    def __init__(self, message: str, *, residual: float, iterations: int, where: str = ""):
+        self.residual = float(residual)
+        self.iterations = int(iterations)
+        self.where = where
+        loc = f" at {where}" if where else ""
+        super().__init__(
+            f"{message}{loc}: residual {self.residual:.3e} after {self.iterations} iterations"
+        )
+
+
+class IntegrationError(NumericalError):
+    """A time integration blew up or produced non-finite values."""
+
+    def __init__(self, message: str, *, time: float, where: str = ""):
+        self.time = float(time)
+        self.where = where
+        loc = f" ({where})" if where else ""
+        super().__init__(f"{message} at tau={self.time:.6g}{loc}")
+
+
+def require(condition: bool, name: str, rule: str, value: object) -> None:
+    """Raise :class:`ConfigError` naming ``name``, ``rule`` and ``value`` unless ``condition``."""
+    if not condition:
+        raise ConfigError(f"{name}: must be {rule} (got {value!r})")

@@ -1,0 +1,229 @@
+"""Newton-Raphson (IHBM) solve of one periodic steady state (seed Eq. 11-18).
+
+Each iteration solves ``K_m dA = -R`` (seed Eq. 18 with ``dW = 0``) with the analytic
+Jacobian and takes the step, halved while the residual norm does not decrease
+(backtracking). Stagnation and divergence are detected and reported with the residual.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from geardyn.errors import ConvergenceError, require
+from geardyn.harmonic.basis import HarmonicBasis
+from geardyn.harmonic.residual import METHODS, HBProblem
+from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.model.system import System
+
+
+@dataclass(frozen=True)
+class HBOptions:
+    """Algorithm options of the harmonic-balance solver.
+
+    ``tol``: convergence when ``max|R| <= tol * scale`` (scale = largest forcing or linear
+    force coefficient). ``max_iterations``: Newton iterations. ``method``: ``exact`` or
+    ``aft``. ``aft_samples``: samples per period for AFT (default from the harmonics).
+    """
+
+    tol: float = 1e-10
+    max_iterations: int = 60
+    method: str = "exact"
+    aft_samples: int | None = None
+    max_halvings: int = 30
+
+    def __post_init__(self) -> None:
+        require(np.isfinite(self.tol) and 0 < self.tol < 1, "tol", "in (0, 1)", self.tol)
+        require(self.max_iterations >= 1, "max_iterations", ">= 1", self.max_iterations)
+        require(self.method in METHODS, "method", f"one of {', '.join(METHODS)}", self.method)
+        if self.aft_samples is not None:
+            require(self.aft_samples >= 3, "aft_samples", ">= 3", self.aft_samples)
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    A: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float  # relative max-norm
+    history: tuple[float, ...]
+    message: str
+
+
+def newton(
+    fun,
+    A0: np.ndarray,
+    scale_fun,
+    tol: float,
+    max_iterations: int,
+    max_halvings: int = 30,
+) -> NewtonResult:
+    """Damped Newton on ``fun(A) -> (R, J)``; the residual measured relative to ``scale_fun(A)``."""
+    A = np.array(A0, dtype=float)
+    R, J = fun(A)
+    norm = _rel(R, scale_fun(A))
+    history = [norm]
+    if not np.isfinite(norm):
+        return NewtonResult(A, False, 0, norm, tuple(history), "non-finite residual at start")
+    it = 0
+    stall = 0
+    while norm > tol and it < max_iterations:
+        it += 1
+        try:
+            dA = np.linalg.solve(J, -R)
+        except np.linalg.LinAlgError:
+            dA = np.linalg.lstsq(J, -R, rcond=None)[0]
+        if not np.all(np.isfinite(dA)):
+            return NewtonResult(A, False, it, norm, tuple(history), "singular Jacobian")
+        lam = 1.0
+        for _ in range(max_halvings):
+            At = A + lam * dA
+            Rt, Jt = fun(At)
+            nt = _rel(Rt, scale_fun(At))
+            if np.isfinite(nt) and nt < norm * (1.0 - 1e-4 * lam) or nt <= tol:
+                break
+            lam *= 0.5
+        else:
+            return NewtonResult(A, False, it, norm, tuple(history),
+                                "line search failed (no decrease along the Newton step)")
+        A, R, J = At, Rt, Jt
+        stall = stall + 1 if nt > 0.9 * norm else 0
+        norm = nt
+        history.append(norm)
+        if stall >= 8:
+            return NewtonResult(A, False, it, norm, tuple(history), "stagnated")
+    ok = norm <= tol
+    return NewtonResult(A, ok, it, norm, tuple(history),
+                        "converged" if ok else "maximum number of iterations reached")
+
+
+def _rel(R: np.ndarray, scale: float) -> float:
+    return float(np.max(np.abs(R)) / scale) if R.size else 0.0
+
+
+def default_basis(system: System, n_harmonics: int | None = None, subharmonic: int = 1
+                  ) -> HarmonicBasis:
+    """Basis with ``n_harmonics`` (default: 10 times the highest forcing harmonic, >= 10)."""
+    if n_harmonics is None:
+        n_harmonics = max(10, 10 * system.max_harmonic()) * subharmonic
+    return HarmonicBasis(n_harmonics, subharmonic)
+
+
+def static_guess(problem: HBProblem, omega: float) -> np.ndarray:
+    """Mean (static) equilibrium under the mean forcing, embedded in the basis.
+
+    Solved as the harmonic balance with ``N = 0``: the averaged piecewise-linear problem.
+    The first Newton step of the full problem from here is the linearised response in the
+    static contact state.
+    """
+    s = problem.system
+    p0 = HBProblem(s, HarmonicBasis(0, problem.basis.subharmonic), method="exact")
+    A = np.zeros(problem.n_unknowns)
+    n = s.n_dof
+
+    def fun(a):
+        R, J, _, _ = p0.evaluate(a, omega)
+        return R, J
+
+    best = None
+    k_lin = s.linear_stiffness()
+    rhs = p0.forcing(omega)
+    starts = [np.zeros(n)]
+    try:
+        starts.append(np.linalg.solve(k_lin, rhs))
+    except np.linalg.LinAlgError:
+        pass
+    for a0 in starts:
+        res = newton(fun, a0, lambda a: p0.scale(a, omega), 1e-12, 50)
+        if best is None or res.residual < best.residual:
+            best = res
+        if res.converged:
+            break
+    A.reshape(n, -1)[:, 0] = best.A
+    return A
+
+
+def solve_periodic(
+    system: System,
+    omega: float,
+    basis: HarmonicBasis | int | None = None,
+    options: HBOptions | None = None,
+    initial: np.ndarray | PeriodicSolution | None = None,
+    *,
+    raise_on_failure: bool = True,
+) -> PeriodicSolution:
+    """Periodic steady state of ``system`` at base frequency ``W = omega`` by IHBM.
+
+    ``basis`` is a :class:`HarmonicBasis` or a harmonic count. ``initial`` is a coefficient
+    array ``(n_dof, 2N+1)`` (or a previous solution, re-sized to this basis); by default the
+    static equilibrium. Raises :class:`ConvergenceError` with the residual if Newton fails,
+    unless ``raise_on_failure=False``, in which case ``converged=False`` is returned.
+    """
+    require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
+    options = options or HBOptions()
+    if not isinstance(basis, HarmonicBasis):
+        basis = default_basis(system, basis)
+    problem = HBProblem(system, basis, method=options.method, aft_samples=options.aft_samples)
+    missing = problem.truncated_forcing_harmonics()
+    if missing:
+        warnings.warn(
+            f"harmonics: {basis.n_harmonics} harmonics cannot represent forcing harmonic(s) "
+            f"{missing} of the base frequency; raise --harmonics",
+            stacklevel=2,
+        )
+    if initial is None:
+        A0 = static_guess(problem, omega)
+    else:
+        A0 = resize_coefficients(initial, system.n_dof, basis).ravel()
+
+    def fun(a):
+        R, J, _, _ = problem.evaluate(a, omega)
+        return R, J
+
+    res = newton(fun, A0, lambda a: problem.scale(a, omega), options.tol,
+                 options.max_iterations, options.max_halvings)
+    sol = PeriodicSolution(
+        system=system,
+        omega=float(omega),
+        basis=basis,
+        coefficients=problem.split(res.A).copy(),
+        converged=res.converged,
+        iterations=res.iterations,
+        residual=res.residual,
+        method=options.method,
+        history=res.history,
+        meta={"message": res.message, "aft_samples": problem.aft_samples},
+    )
+    if not res.converged and raise_on_failure:
+        raise ConvergenceError(
+            f"harmonic balance did not converge ({res.message})",
+            residual=res.residual,
+            iterations=res.iterations,
+            where=f"W={omega:.6g}",
+        )
+    return sol
+
+
+def resize_coefficients(
+    initial: np.ndarray | PeriodicSolution, n_dof: int, basis: HarmonicBasis
+) -> np.ndarray:
+    """Coefficients re-sized (truncated or zero-padded) to ``basis``; subharmonic-aware."""
+    if isinstance(initial, PeriodicSolution):
+        src = np.asarray(initial.coefficients)
+        ratio = basis.subharmonic // initial.basis.subharmonic
+        if ratio > 1:  # harmonic n of the old basis is harmonic n*ratio of the new one
+            n_old = (src.shape[1] - 1) // 2
+            out = np.zeros((n_dof, 2 * n_old * ratio + 1))
+            out[:, 0] = src[:, 0]
+            for n in range(1, n_old + 1):
+                out[:, 2 * n * ratio - 1] = src[:, 2 * n - 1]
+                out[:, 2 * n * ratio] = src[:, 2 * n]
+            src = out
+    else:
+        src = np.asarray(initial, dtype=float).reshape(n_dof, -1)
+    out = np.zeros((n_dof, basis.size))
+    m = min(src.shape[1], basis.size)
+    out[:, :m] = src[:, :m]
+    return out

@@ -1,0 +1,209 @@
+"""The periodic solution returned by the harmonic-balance solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples
+from geardyn.harmonic.exact import contact_segments
+from geardyn.harmonic.basis import to_complex
+from geardyn.model.system import System
+
+#: impact regimes of an element over a period (MODEL.md)
+REGIMES = ("no_impact", "single_sided", "double_sided", "no_contact")
+
+
+@dataclass(frozen=True)
+class ImpactInfo:
+    """Contact/impact regime of one backlash element over one period.
+
+    ``regime``: ``no_impact`` (contact never lost), ``single_sided`` (separation, only one
+    flank touched), ``double_sided`` (both flanks touched) or ``no_contact``.
+    ``flank``: ``drive`` (``u > b``), ``back`` (``u < -b``), ``both`` or ``none``.
+    ``contact_fraction``: share of the period in contact; ``switches``: number of switching
+    instants per period.
+    """
+
+    regime: str
+    flank: str
+    u_min: float
+    u_max: float
+    contact_fraction: float
+    switches: int
+
+
+def classify_impact(u_min: float, u_max: float, half_gap: float) -> tuple[str, str]:
+    """Impact regime and flank from the extremes of ``u`` (MODEL.md)."""
+    b = half_gap
+    drive = u_max > b
+    back = u_min < -b
+    if b == 0.0:
+        return "no_impact", "drive" if u_min >= 0 else ("back" if u_max <= 0 else "both")
+    if drive and back:
+        return "double_sided", "both"
+    if not drive and not back:
+        return "no_contact", "none"
+    flank = "drive" if drive else "back"
+    lost = (u_min <= b) if drive else (u_max >= -b)
+    return ("single_sided" if lost else "no_impact"), flank
+
+
+@dataclass(frozen=True)
+class PeriodicSolution:
+    """A periodic steady state ``x(tau)`` found by harmonic balance.
+
+    ``coefficients[i]`` are DOF ``i``'s real Fourier coefficients in the seed's order
+    ``[a0, a1, b1, ..., aN, bN]`` in the phase ``t = (W / s) tau``; ``omega`` is the base
+    frequency ``W``. ``residual`` is the max-norm of the last residual, relative to
+    ``scale``; ``history`` the residual norm after every Newton iteration.
+    """
+
+    system: System
+    omega: float
+    basis: HarmonicBasis
+    coefficients: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float
+    method: str
+    history: tuple[float, ...] = ()
+    meta: dict = field(default_factory=dict, compare=False)
+
+    # -- time domain ------------------------------------------------------------------------
+    @property
+    def period(self) -> float:
+        """Period in ``tau``."""
+        return self.basis.period(self.omega)
+
+    @property
+    def harmonic_numbers(self) -> np.ndarray:
+        """Harmonic order (of the basis frequency) of each coefficient."""
+        return self.basis.orders
+
+    def phase(self, tau: np.ndarray) -> np.ndarray:
+        return np.asarray(tau) * self.basis.frequency(self.omega)
+
+    def displacement(self, tau: np.ndarray) -> np.ndarray:
+        """``x(tau)``, shape ``(n_dof,) + tau.shape``."""
+        return evaluate(self.coefficients, self.phase(tau))
+
+    def velocity(self, tau: np.ndarray) -> np.ndarray:
+        """``dx/dtau``."""
+        nu = self.basis.frequency(self.omega)
+        return nu * evaluate(self.coefficients, self.phase(tau), derivative=1)
+
+    def acceleration(self, tau: np.ndarray) -> np.ndarray:
+        nu = self.basis.frequency(self.omega)
+        return nu**2 * evaluate(self.coefficients, self.phase(tau), derivative=2)
+
+    def element_coordinate_coefficients(self, index: int) -> np.ndarray:
+        """Real coefficients of ``q = w . x`` of element ``index``."""
+        return self.system.backlash[index].coordinate @ self.coefficients
+
+    def element_u_coefficients(self, index: int) -> np.ndarray:
+        """Real coefficients of ``u = q - E`` (``E`` exact, even beyond ``N``)."""
+        from geardyn.harmonic.basis import trig_terms_to_real
+
+        e = self.system.backlash[index]
+        q = self.element_coordinate_coefficients(index)
+        off = trig_terms_to_real(e.offset, self.basis.subharmonic, q.size)
+        u = -off
+        u[: q.size] += q
+        return u
+
+    def q(self, tau: np.ndarray, index: int = 0) -> np.ndarray:
+        """Element coordinate ``q = w . x`` at ``tau``."""
+        return evaluate(self.element_coordinate_coefficients(index), self.phase(tau))
+
+    def u(self, tau: np.ndarray, index: int = 0) -> np.ndarray:
+        """Element deflection ``u = q - E`` at ``tau`` (argument of the dead zone)."""
+        return evaluate(self.element_u_coefficients(index), self.phase(tau))
+
+    def waveform(self, n_samples: int = 1024) -> dict[str, np.ndarray]:
+        """One period sampled uniformly: ``tau``, every ``x_i``, ``v_i``, ``q_e`` and ``u_e``."""
+        tau = np.arange(n_samples) * (self.period / n_samples)
+        out: dict[str, np.ndarray] = {"tau": tau}
+        x = samples(self.coefficients, n_samples)
+        v = self.velocity(tau)
+        for i, name in enumerate(self.system.labels):
+            out[name] = x[i]
+        for i, name in enumerate(self.system.labels):
+            out["v" + name[1:] if name.startswith("x") else "v_" + name] = v[i]
+        for e in range(self.system.n_elements):
+            suffix = "" if self.system.n_elements == 1 else str(e + 1)
+            out["q" + suffix] = samples(self.element_coordinate_coefficients(e), n_samples)
+            uc = self.element_u_coefficients(e)
+            n_need = max(n_samples, 2 * ((uc.size - 1) // 2) + 2)
+            if n_need == n_samples:
+                out["u" + suffix] = samples(uc, n_samples)
+            else:
+                out["u" + suffix] = self.u(tau, e)
+        return out
+
+    # -- measures ----------------------------------------------------------------------------
+    def extremes(self, index: int = 0, which: str = "q") -> tuple[float, float]:
+        """Exact min and max over a period of ``q`` or ``u`` of element ``index``."""
+        c = (self.element_coordinate_coefficients(index) if which == "q"
+             else self.element_u_coefficients(index))
+        return _extremes(c)
+
+    def amplitude(self, index: int = 0) -> float:
+        """Half the peak-to-peak of ``q`` of element ``index``."""
+        lo, hi = self.extremes(index, "q")
+        return 0.5 * (hi - lo)
+
+    def impact(self, index: int = 0) -> ImpactInfo:
+        """Impact regime of element ``index`` (MODEL.md), from the exact extremes of ``u``."""
+        e = self.system.backlash[index]
+        lo, hi = self.extremes(index, "u")
+        regime, flank = classify_impact(lo, hi, e.half_gap)
+        uc = to_complex(self.element_u_coefficients(index))
+        degree = uc.size - 1
+        grid = int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
+        seg = contact_segments(uc, e.half_gap, grid)
+        frac = float(np.sum((seg.ends - seg.starts)[seg.states != 0]) / (2 * np.pi))
+        switches = 0 if seg.starts.size == 1 else int(seg.starts.size)
+        return ImpactInfo(regime, flank, lo, hi, frac, switches)
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary (coefficients per DOF, diagnostics, impact regimes)."""
+        impacts = [self.impact(i).__dict__ for i in range(self.system.n_elements)]
+        return {
+            "omega_base": self.omega,
+            "period_tau": self.period,
+            "subharmonic": self.basis.subharmonic,
+            "n_harmonics": self.basis.n_harmonics,
+            "harmonic_numbers": self.harmonic_numbers.tolist(),
+            "coefficients": {
+                name: self.coefficients[i].tolist() for i, name in enumerate(self.system.labels)
+            },
+            "converged": self.converged,
+            "iterations": self.iterations,
+            "residual": self.residual,
+            "residual_history": list(self.history),
+            "method": self.method,
+            "impact": impacts,
+        }
+
+
+def _extremes(real: np.ndarray) -> tuple[float, float]:
+    """Min and max of a real trigonometric polynomial: dense grid, then Newton on ``x' = 0``."""
+    c = to_complex(real)
+    degree = c.size - 1
+    if degree == 0:
+        return float(c[0].real), float(c[0].real)
+    n_grid = int(2 ** int(np.ceil(np.log2(max(64, 16 * degree)))))
+    x = samples(real, n_grid)
+    t = 2 * np.pi * np.array([np.argmin(x), np.argmax(x)]) / n_grid
+    from geardyn.harmonic.exact import eval_onesided
+
+    for _ in range(8):
+        d1 = eval_onesided(c, t, 1)
+        d2 = eval_onesided(c, t, 2)
+        step = np.where(d2 != 0, d1 / np.where(d2 != 0, d2, 1.0), 0.0)
+        step = np.clip(step, -np.pi / n_grid, np.pi / n_grid)
+        t = t - step
+    vals = eval_onesided(c, t)
+    return float(min(vals[0], x.min())), float(max(vals[1], x.max()))
