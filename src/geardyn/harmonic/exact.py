@@ -65,23 +65,30 @@ def crossings(c: np.ndarray, level: float, n_grid: int) -> np.ndarray:
     lo = idx * h
     hi = lo + h
     flo = d[idx]
-    # linear interpolation start
     fhi = d[(idx + 1) % n_grid]
-    t = lo + h * flo / (flo - fhi)
+    t = lo + h * flo / (flo - fhi)  # linear interpolation start
+    # |f| below this is round-off in evaluating the signal: the root is found
+    tiny = 64.0 * np.finfo(float).eps * (np.sum(2.0 * np.abs(c)) + abs(level))
+    active = np.ones(t.size, dtype=bool)
     for _ in range(60):
-        f = eval_onesided(c, t) - level
-        df = eval_onesided(c, t, 1)
-        left = np.sign(f) == np.sign(flo)
-        lo = np.where(left, t, lo)
-        flo = np.where(left, f, flo)
-        hi = np.where(left, hi, t)
+        ia = np.nonzero(active)[0]
+        ta = t[ia]
+        f = eval_onesided(c, ta) - level
+        df = eval_onesided(c, ta, 1)
+        left = np.sign(f) == np.sign(flo[ia])
+        lo[ia] = np.where(left, ta, lo[ia])
+        flo[ia] = np.where(left, f, flo[ia])
+        hi[ia] = np.where(left, hi[ia], ta)
         with np.errstate(divide="ignore", invalid="ignore"):
-            tn = t - f / df
-        bad = ~np.isfinite(tn) | (tn <= lo) | (tn >= hi)
-        tn = np.where(bad, 0.5 * (lo + hi), tn)
-        step = np.abs(tn - t)
-        t = tn
-        if np.all(step <= 4e-16 * TWO_PI):
+            tn = ta - f / df
+        bad = ~np.isfinite(tn) | (tn < lo[ia]) | (tn > hi[ia])
+        tn = np.where(bad, 0.5 * (lo[ia] + hi[ia]), tn)
+        # a root error dt perturbs the force coefficients by O(dt^2) only (g is continuous
+        # and vanishes at the switch), so 1e-13 is far below round-off in them
+        done = (np.abs(f) <= tiny) | (np.abs(tn - ta) <= 1e-13)
+        t[ia] = np.where(np.abs(f) <= tiny, ta, tn)
+        active[ia[done]] = False
+        if not np.any(active):
             break
     return np.sort(np.mod(t, TWO_PI))
 

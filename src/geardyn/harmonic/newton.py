@@ -128,14 +128,7 @@ def static_guess(problem: HBProblem, omega: float) -> np.ndarray:
         return R, J
 
     best = None
-    k_lin = s.linear_stiffness()
-    rhs = p0.forcing(omega)
-    starts = [np.zeros(n)]
-    try:
-        starts.append(np.linalg.solve(k_lin, rhs))
-    except np.linalg.LinAlgError:
-        pass
-    for a0 in starts:
+    for a0 in _contact_state_guesses(s, p0.forcing(omega)):
         res = newton(fun, a0, lambda a: p0.scale(a, omega), 1e-12, 50)
         if best is None or res.residual < best.residual:
             best = res
@@ -143,6 +136,38 @@ def static_guess(problem: HBProblem, omega: float) -> np.ndarray:
             break
     A.reshape(n, -1)[:, 0] = best.A
     return A
+
+
+def _contact_state_guesses(system: System, force0: np.ndarray) -> list[np.ndarray]:
+    """Static solutions of every contact-state combination that is self-consistent.
+
+    Each element is assumed on its drive flank, back flank or separated; the mean problem
+    is then linear. Consistent combinations come first; the piecewise-linear Newton that
+    follows polishes them (offset and stiffness harmonics couple into the mean).
+    """
+    import itertools
+
+    elements = system.backlash
+    consistent, others = [], []
+    for states in itertools.islice(itertools.product((1, -1, 0), repeat=len(elements)), 81):
+        K = np.array(system.stiffness)
+        rhs = np.array(force0, dtype=float)
+        for st, e in zip(states, elements, strict=True):
+            if st:
+                K = K + e.stiffness * np.outer(e.load, e.coordinate)
+                e0 = sum(t.cos for t in e.offset if t.harmonic == 0)
+                rhs = rhs + e.stiffness * e.load * (e0 + st * e.half_gap)
+        try:
+            x = np.linalg.solve(K, rhs)
+        except np.linalg.LinAlgError:
+            continue
+        ok = True
+        for st, e in zip(states, elements, strict=True):
+            u = e.coordinate @ x - sum(t.cos for t in e.offset if t.harmonic == 0)
+            ok &= (u > e.half_gap) if st == 1 else (u < -e.half_gap) if st == -1 else (
+                abs(u) <= e.half_gap)
+        (consistent if ok else others).append(x)
+    return consistent + others + [np.zeros(system.n_dof)]
 
 
 def solve_periodic(
@@ -177,13 +202,9 @@ def solve_periodic(
         A0 = static_guess(problem, omega)
     else:
         A0 = resize_coefficients(initial, system.n_dof, basis).ravel()
-
-    def fun(a):
-        R, J, _, _ = problem.evaluate(a, omega)
-        return R, J
-
-    res = newton(fun, A0, lambda a: problem.scale(a, omega), options.tol,
-                 options.max_iterations, options.max_halvings)
+    res = _newton_on(problem, omega, A0, options)
+    if not res.converged and initial is None:
+        res = _excitation_homotopy(system, basis, omega, A0, options) or res
     sol = PeriodicSolution(
         system=system,
         omega=float(omega),
@@ -204,6 +225,46 @@ def solve_periodic(
             where=f"W={omega:.6g}",
         )
     return sol
+
+
+def _newton_on(problem: HBProblem, omega: float, A0: np.ndarray, options: HBOptions
+               ) -> NewtonResult:
+    def fun(a):
+        R, J, _, _ = problem.evaluate(a, omega)
+        return R, J
+
+    return newton(fun, A0, lambda a: problem.scale(a, omega), options.tol,
+                  options.max_iterations, options.max_halvings)
+
+
+def _excitation_homotopy(
+    system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray, options: HBOptions,
+    min_step: float = 1.0 / 1024,
+) -> NewtonResult | None:
+    """Grow the excitation from 0 (static state) to 1, each step started from the last.
+
+    The fallback when Newton from the static state fails (strong contact loss): every
+    intermediate problem starts close to its solution. Returns ``None`` if a step falls
+    below ``min_step``.
+    """
+    lam, step, A = 0.0, 0.25, A0
+    res = None
+    total = 0
+    while lam < 1.0:
+        trial = min(1.0, lam + step)
+        prob = HBProblem(system.scaled_excitation(trial), basis, method=options.method,
+                         aft_samples=options.aft_samples)
+        r = _newton_on(prob, omega, A, options)
+        total += r.iterations
+        if r.converged:
+            lam, A, res = trial, r.A, r
+            step = min(2.0 * step, 0.5) if r.iterations <= 4 else step
+        else:
+            step *= 0.5
+            if step < min_step:
+                return None
+    return NewtonResult(res.A, True, total, res.residual, res.history,
+                        "converged (excitation homotopy)")
 
 
 def resize_coefficients(

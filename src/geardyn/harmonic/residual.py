@@ -100,6 +100,12 @@ class HBProblem:
         self._D = derivative_matrix(self.basis)
         self._D2 = self._D @ self._D
         self._I = np.eye(self.basis.size)
+        sysm = self.system
+        self._KI = np.kron(sysm.stiffness, self._I)
+        self._CD = np.kron(sysm.damping, self._D)
+        self._MD2 = np.kron(sysm.mass, self._D2)
+        self._klin = np.kron(sysm.linear_stiffness(), self._I)
+        self._loadw = [np.outer(e.load, e.coordinate) for e in self.elements]
 
     # -- sizes ------------------------------------------------------------------------------
     @property
@@ -114,19 +120,11 @@ class HBProblem:
     def linear_matrix(self, omega: float) -> np.ndarray:
         """``nu^2 M D^2 + nu C D + K`` in the DOF-major real basis (the linear part of K_m)."""
         nu = self.basis.frequency(omega)
-        s = self.system
-        return (
-            np.kron(s.stiffness, self._I)
-            + nu * np.kron(s.damping, self._D)
-            + nu**2 * np.kron(s.mass, self._D2)
-        )
+        return self._KI + nu * self._CD + nu**2 * self._MD2
 
     def linear_matrix_domega(self, omega: float) -> np.ndarray:
         nu = self.basis.frequency(omega)
-        s = self.system
-        return (np.kron(s.damping, self._D) + 2.0 * nu * np.kron(s.mass, self._D2)) / (
-            self.basis.subharmonic
-        )
+        return (self._CD + 2.0 * nu * self._MD2) / self.basis.subharmonic
 
     def _table_to_vector(self, table: np.ndarray) -> np.ndarray:
         s = self.basis.subharmonic
@@ -185,7 +183,7 @@ class HBProblem:
             F += np.outer(e.load, to_real(fc, N))
             if want_jacobian:
                 T = real_product_matrix(c2, N)
-                J += np.kron(np.outer(e.load, e.coordinate), T)
+                _add_kron(J, self._loadw[i], T)
         return F.ravel(), J, segments
 
     def residual(self, A: np.ndarray, omega: float) -> np.ndarray:
@@ -206,6 +204,13 @@ class HBProblem:
     def scale(self, A: np.ndarray, omega: float) -> float:
         """Magnitude against which residuals are judged (forcing and linear forces)."""
         P = self.forcing(omega)
-        KA = np.kron(self.system.linear_stiffness(), self._I) @ A
+        KA = self._klin @ A
         return float(max(np.max(np.abs(P), initial=0.0), np.max(np.abs(KA), initial=0.0),
                          1e-300))
+
+
+def _add_kron(J: np.ndarray, small: np.ndarray, T: np.ndarray) -> None:
+    """``J += kron(small, T)`` without forming the product: only non-zero DOF blocks."""
+    H = T.shape[0]
+    for i, j in zip(*np.nonzero(small), strict=True):
+        J[i * H : (i + 1) * H, j * H : (j + 1) * H] += small[i, j] * T

@@ -6,9 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples
+from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples, to_complex
 from geardyn.harmonic.exact import contact_segments
-from geardyn.harmonic.basis import to_complex
 from geardyn.model.system import System
 
 #: impact regimes of an element over a period (MODEL.md)

@@ -175,7 +175,8 @@ class GearPair:
         if d["E_amp"] != 0.0:
             # sin(m W tau + phe) = sin(phe) cos(.) + cos(phe) sin(.)
             offset.append(
-                TrigTerm(m, cos=d["E_amp"] * math.sin(self.phe), sin=d["E_amp"] * math.cos(self.phe))
+                TrigTerm(m, cos=d["E_amp"] * math.sin(self.phe),
+                         sin=d["E_amp"] * math.cos(self.phe))
             )
         forcing = [
             Forcing(0, cos=d["torque1"] * self.Tdm, dof=1),
@@ -263,7 +264,9 @@ def _check(name: str, value: Any) -> float | int:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{label}: must be {_RULE_TEXT[rule]} in {unit} (got {value!r})") from None
+        raise ConfigError(
+            f"{label}: must be {_RULE_TEXT[rule]} in {unit} (got {value!r})"
+        ) from None
     ok = math.isfinite(v) and (
         (rule == "pos" and v > 0) or (rule == "nonneg" and v >= 0) or rule == "finite"
     )

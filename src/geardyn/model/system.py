@@ -223,7 +223,7 @@ class System:
         return sorted(hs)
 
     def forcing_table(self, omega: float) -> np.ndarray:
-        """Forcing as an array ``(n_dof, H+1, 2)`` of (cos, sin) amplitudes per harmonic at ``W``."""
+        """Forcing as ``(n_dof, H+1, 2)``: (cos, sin) amplitude per harmonic at ``W``."""
         table = np.zeros((self.n_dof, self.max_harmonic() + 1, 2))
         for f in self.forcing:
             scale = omega**f.omega_power
@@ -248,6 +248,21 @@ class System:
 
         return replace(
             self, backlash=tuple(replace(e, half_gap=half_gap) for e in self.backlash)
+        )
+
+    def scaled_excitation(self, factor: float) -> System:
+        """A copy with every time-varying excitation (forcing and offset harmonics >= 1)
+        multiplied by ``factor``: the homotopy from the static problem (``0``) to this one."""
+        from dataclasses import replace
+
+        def scale(t):
+            return t if t.harmonic == 0 else replace(t, cos=factor * t.cos, sin=factor * t.sin)
+
+        return replace(
+            self,
+            forcing=tuple(scale(f) for f in self.forcing),
+            backlash=tuple(replace(e, offset=tuple(scale(t) for t in e.offset))
+                           for e in self.backlash),
         )
 
     def linear_stiffness(self) -> np.ndarray:
