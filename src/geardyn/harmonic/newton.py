@@ -239,32 +239,31 @@ def _newton_on(problem: HBProblem, omega: float, A0: np.ndarray, options: HBOpti
 
 def _excitation_homotopy(
     system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray, options: HBOptions,
-    min_step: float = 1.0 / 1024,
 ) -> NewtonResult | None:
-    """Grow the excitation from 0 (static state) to 1, each step started from the last.
+    """Grow the excitation from 0 (static state) to 1 by pseudo-arclength continuation.
 
-    The fallback when Newton from the static state fails (strong contact loss): every
-    intermediate problem starts close to its solution. Returns ``None`` if a step falls
-    below ``min_step``.
+    The fallback when Newton from the static state fails (strong contact loss, grazing):
+    natural-parameter steps would stall at the folds that grazing creates, arclength steps
+    go round them. Returns ``None`` if the path does not reach the full excitation.
     """
-    lam, step, A = 0.0, 0.25, A0
-    res = None
-    total = 0
-    while lam < 1.0:
-        trial = min(1.0, lam + step)
-        prob = HBProblem(system.scaled_excitation(trial), basis, method=options.method,
-                         aft_samples=options.aft_samples)
-        r = _newton_on(prob, omega, A, options)
-        total += r.iterations
-        if r.converged:
-            lam, A, res = trial, r.A, r
-            step = min(2.0 * step, 0.5) if r.iterations <= 4 else step
-        else:
-            step *= 0.5
-            if step < min_step:
-                return None
-    return NewtonResult(res.A, True, total, res.residual, res.history,
-                        "converged (excitation homotopy)")
+    from geardyn.continuation.driver import Continuation, ContinuationOptions
+    from geardyn.continuation.problem import ParameterProblem
+
+    problem = ParameterProblem(system.scaled_excitation, omega, basis, options.method,
+                               options.aft_samples)
+    copt = ContinuationOptions(lam_min=-0.5, lam_max=1.0, ds=0.05, ds_max=0.2, ds_min=1e-9,
+                               max_points=2000, tol=options.tol, locate_events=False)
+    cont = Continuation(problem, A0, 0.0, copt, stability=None, n_dof=system.n_dof)
+    try:
+        points = cont.run()
+    except ConvergenceError:
+        return None
+    last = points[-1]
+    if last.lam != 1.0:
+        return None
+    return NewtonResult(last.A, True, sum(p.iterations for p in points), last.solution.residual,
+                        (last.solution.residual,),
+                        f"converged (excitation homotopy, {len(points)} steps)")
 
 
 def resize_coefficients(

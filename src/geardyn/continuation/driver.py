@@ -1,0 +1,276 @@
+"""Pseudo-arclength continuation of periodic solutions (the seed traces its curves point by
+point; we follow them through every turning point).
+
+``Continuation`` is an iterator over :class:`BranchPoint`: tangent predictor, the
+pseudo-arclength closing equation (seed Eq. 18 with ``dW`` free and one more equation),
+step size tied to the corrector's iteration count, halving on failure down to ``ds_min``
+and then a clean stop that keeps the finished branch and says where and why. Events
+(folds, stability changes, grazing) are detected between consecutive points and located by
+a secant search on the arclength (:mod:`geardyn.continuation.events`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geardyn.errors import ConvergenceError, require
+from geardyn.harmonic.solution import PeriodicSolution
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Options of the continuation driver (validated when built).
+
+    ``lam_min``/``lam_max``: range of the continuation parameter (the run stops at the
+    bounds, with a point exactly on the bound). ``ds``, ``ds_min``, ``ds_max``: arclength
+    steps in the weighted norm ``|dA|^2 / n_dof + dlam^2``. ``direction``: initial sense of
+    ``lam`` (+1 or -1). ``max_points``: bound on the number of points. ``tol``: corrector
+    tolerance (relative residual). ``target_iterations``: the step grows when the corrector
+    needs fewer, shrinks when it needs more. ``max_angle``: largest angle (rad) between
+    successive tangents before the step is refused and halved.
+    """
+
+    lam_min: float
+    lam_max: float
+    ds: float = 0.02
+    ds_min: float = 1e-7
+    ds_max: float = 0.1
+    direction: int = 1
+    max_points: int = 1000
+    tol: float = 1e-9
+    max_corrector: int = 15
+    target_iterations: int = 4
+    max_angle: float = 0.3
+    locate_events: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("lam_min", "lam_max", "ds", "ds_min", "ds_max", "tol", "max_angle"):
+            require(np.isfinite(getattr(self, name)), name, "finite", getattr(self, name))
+        require(self.lam_min < self.lam_max, "lam_max", f"> lam_min = {self.lam_min}",
+                self.lam_max)
+        require(0 < self.ds_min <= self.ds <= self.ds_max, "ds",
+                "within [ds_min, ds_max] and ds_min > 0", (self.ds_min, self.ds, self.ds_max))
+        require(self.direction in (-1, 1), "direction", "+1 or -1", self.direction)
+        require(self.max_points >= 1, "max_points", ">= 1", self.max_points)
+        require(self.max_corrector >= 2, "max_corrector", ">= 2", self.max_corrector)
+
+
+@dataclass(frozen=True)
+class BranchPoint:
+    """One converged point of a branch."""
+
+    index: int
+    lam: float
+    A: np.ndarray
+    tangent: np.ndarray
+    iterations: int
+    ds: float
+    solution: PeriodicSolution
+    stability: object | None = None  # FloquetResult when a stability function is given
+
+
+@dataclass
+class SpecialPoint:
+    """A fold, period-doubling, Neimark-Sacker, stability change or grazing point.
+
+    ``located`` is True when a secant search converged onto it; otherwise it is only
+    bracketed between points ``index - 1`` and ``index`` and ``lam`` is interpolated.
+    """
+
+    kind: str
+    lam: float
+    omega: float
+    located: bool
+    index: int
+    amplitude: float
+    multipliers: list = field(default_factory=list)
+    detail: str = ""
+
+    def as_dict(self) -> dict:
+        mult = [[float(np.real(m)), float(np.imag(m))] for m in self.multipliers]
+        return {"kind": self.kind, "lam": self.lam, "omega": self.omega,
+                "located": self.located, "index": self.index, "amplitude": self.amplitude,
+                "multipliers": mult, "detail": self.detail}
+
+
+class Continuation:
+    """Iterator over the points of one branch; ``stop_reason`` and ``special_points`` are
+    filled as it runs.
+
+    ``problem`` has ``evaluate(A, lam) -> (R, dR/dA, dR/dlam)``, ``scale(A, lam)`` and
+    ``solution(A, lam, **diag)``. ``stability(solution)`` (optional) returns an object with
+    ``multipliers`` (complex array).
+    """
+
+    def __init__(self, problem, A0: np.ndarray, lam0: float, options: ContinuationOptions,
+                 stability: Callable[[PeriodicSolution], object] | None = None,
+                 n_dof: int = 1) -> None:
+        self.problem = problem
+        self.options = options
+        self.stability = stability
+        self.wA = 1.0 / max(1, n_dof)
+        self.A0 = np.asarray(A0, dtype=float).ravel()
+        self.lam0 = float(lam0)
+        self.points: list[BranchPoint] = []
+        self.special_points: list[SpecialPoint] = []
+        self.stop_reason = "not started"
+
+    # -- linear algebra of the augmented system -----------------------------------------------
+    def _dot(self, y1: np.ndarray, y2: np.ndarray) -> float:
+        return float(self.wA * (y1[:-1] @ y2[:-1]) + y1[-1] * y2[-1])
+
+    def _tangent(self, JA: np.ndarray, Jl: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
+        n = JA.shape[0]
+        Z = np.empty((n + 1, n + 1))
+        Z[:n, :n] = JA
+        Z[:n, n] = Jl
+        Z[n, :n] = self.wA * t_prev[:-1]
+        Z[n, n] = t_prev[-1]
+        rhs = np.zeros(n + 1)
+        rhs[n] = 1.0
+        t = _solve(Z, rhs)
+        t /= np.sqrt(self._dot(t, t))
+        if self._dot(t, t_prev) < 0:
+            t = -t
+        return t
+
+    def correct(self, y_pred: np.ndarray, t: np.ndarray, fixed_lam: bool = False
+                ) -> tuple[np.ndarray, int, bool, tuple]:
+        """Newton on ``[R(A, lam); <t, y - y_pred>] = 0`` (or ``lam`` fixed)."""
+        y = y_pred.copy()
+        n = y.size - 1
+        tol = self.options.tol
+        last = None
+        for it in range(self.options.max_corrector + 1):
+            R, JA, Jl = self.problem.evaluate(y[:-1], y[-1])
+            scale = self.problem.scale(y[:-1], y[-1])
+            norm = float(np.max(np.abs(R)) / scale)
+            if not np.isfinite(norm):
+                return y, it, False, (R, JA, Jl)
+            if norm <= tol:
+                return y, it, True, (R, JA, Jl)
+            if it == self.options.max_corrector or (last is not None and norm > 1e3 * last):
+                break
+            last = norm if last is None else min(last, norm)
+            if fixed_lam:
+                dA = _solve(JA, -R)
+                y[:-1] += dA
+                continue
+            Z = np.empty((n + 1, n + 1))
+            Z[:n, :n] = JA
+            Z[:n, n] = Jl
+            Z[n, :n] = self.wA * t[:-1]
+            Z[n, n] = t[-1]
+            rhs = np.concatenate([-R, [-self._dot(t, y - y_pred)]])
+            y = y + _solve(Z, rhs)
+        return y, self.options.max_corrector, False, (R, JA, Jl)
+
+    # -- points -----------------------------------------------------------------------------
+    def _make_point(self, y: np.ndarray, t: np.ndarray, iterations: int, ds: float
+                    ) -> BranchPoint:
+        R, _, _ = self.problem.evaluate(y[:-1], y[-1])
+        res = float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1]))
+        sol = self.problem.solution(y[:-1], y[-1], converged=True, iterations=iterations,
+                                    residual=res)
+        stab = self.stability(sol) if self.stability is not None else None
+        return BranchPoint(len(self.points), float(y[-1]), y[:-1].copy(), t.copy(),
+                           iterations, ds, sol, stab)
+
+    def step_from(self, p: BranchPoint, ds: float) -> tuple[BranchPoint | None, int]:
+        """Predictor-corrector step of arclength ``ds`` from ``p`` (no acceptance tests)."""
+        y0 = np.concatenate([p.A, [p.lam]])
+        y_pred = y0 + ds * p.tangent
+        y, it, ok, (R, JA, Jl) = self.correct(y_pred, p.tangent)
+        if not ok:
+            return None, it
+        t = self._tangent(JA, Jl, p.tangent)
+        return self._make_point(y, t, it, ds), it
+
+    def start(self) -> BranchPoint:
+        """Solve at fixed ``lam0`` from ``A0`` and build the initial tangent."""
+        y = np.concatenate([self.A0, [self.lam0]])
+        y, it, ok, (R, JA, Jl) = self.correct(y, np.zeros_like(y), fixed_lam=True)
+        if not ok:
+            raise ConvergenceError(
+                "continuation could not converge at its start point",
+                residual=float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1])),
+                iterations=it, where=f"lam={self.lam0:.6g}")
+        guess = np.zeros_like(y)
+        guess[-1] = float(self.options.direction)
+        t = self._tangent(JA, Jl, guess)
+        if t[-1] * self.options.direction < 0:
+            t = -t
+        return self._make_point(y, t, it, 0.0)
+
+    def __iter__(self) -> Iterator[BranchPoint]:
+        from geardyn.continuation import events
+
+        opt = self.options
+        p = self.start()
+        self.points.append(p)
+        self.stop_reason = "running"
+        yield p
+        ds = opt.ds
+        while True:
+            if len(self.points) >= opt.max_points:
+                self.stop_reason = f"max_points ({opt.max_points}) reached"
+                return
+            q, it = self.step_from(p, ds)
+            if q is not None and self._dot(q.tangent, p.tangent) < np.cos(opt.max_angle):
+                q = None  # curve bends too much within one step: refine
+            if q is None:
+                ds *= 0.5
+                if ds < opt.ds_min:
+                    self.stop_reason = (
+                        f"step size fell below ds_min={opt.ds_min:g} at lam={p.lam:.8g} "
+                        f"(corrector failed {it} iterations in)")
+                    return
+                continue
+            if not opt.lam_min <= q.lam <= opt.lam_max:
+                bound = opt.lam_max if q.lam > opt.lam_max else opt.lam_min
+                last = self._point_on_bound(p, q, bound)
+                if last is not None:
+                    q = last
+                if opt.locate_events:
+                    self.special_points += events.detect(self, p, q)
+                self.points.append(q)
+                self.stop_reason = f"reached lam = {bound:.8g}"
+                yield q
+                return
+            if opt.locate_events:
+                self.special_points += events.detect(self, p, q)
+            q = BranchPoint(len(self.points), q.lam, q.A, q.tangent, q.iterations, q.ds,
+                            q.solution, q.stability)
+            self.points.append(q)
+            yield q
+            p = q
+            grow = np.sqrt(opt.target_iterations / max(it, 1))
+            ds = float(np.clip(ds * np.clip(grow, 0.5, 2.0), opt.ds_min, opt.ds_max))
+
+    def _point_on_bound(self, p: BranchPoint, q: BranchPoint, bound: float
+                        ) -> BranchPoint | None:
+        """The branch point with ``lam == bound``, by a fixed-``lam`` corrector."""
+        f = (bound - p.lam) / (q.lam - p.lam)
+        A = p.A + f * (q.A - p.A)
+        y, it, ok, (R, JA, Jl) = self.correct(np.concatenate([A, [bound]]), q.tangent,
+                                              fixed_lam=True)
+        if not ok:
+            return None
+        t = self._tangent(JA, Jl, q.tangent)
+        return self._make_point(y, t, it, q.ds)
+
+    def run(self) -> list[BranchPoint]:
+        """Exhaust the iterator and return the points."""
+        for _ in self:
+            pass
+        return self.points
+
+
+def _solve(Z: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.solve(Z, rhs)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(Z, rhs, rcond=None)[0]

@@ -1,0 +1,135 @@
+"""Detection and location of special points between two consecutive branch points.
+
+Each event has a test function that changes sign across it: the ``lam`` component of the
+tangent for a fold, ``|mu| - 1`` of the critical Floquet multiplier for period-doubling
+(real, negative) and Neimark-Sacker (complex pair) points, and the distance of an extreme
+of ``u`` from a flank (``u_max - b``, ...) for grazing. It is located by an Illinois
+(regula falsi) search on the arclength from the earlier point, each trial a full corrector
+solve; if the search fails the event is kept as *bracketed*.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from geardyn.continuation.driver import BranchPoint, Continuation, SpecialPoint
+
+def _pd_test(p: BranchPoint) -> float:
+    """``det(Phi + I) = prod(1 + mu)``: continuous, changes sign when a real multiplier
+    crosses -1 (complex pairs contribute ``|1 + mu|^2 > 0``)."""
+    mu = np.asarray(p.stability.multipliers)
+    return float(np.real(np.prod(1.0 + mu)))
+
+
+def _bp_test(p: BranchPoint) -> float:
+    """``det(Phi - I) = prod(mu - 1)``: changes sign when a real multiplier crosses +1."""
+    mu = np.asarray(p.stability.multipliers)
+    return float(np.real(np.prod(mu - 1.0)))
+
+
+def _ns_test(p: BranchPoint) -> float:
+    mu = np.asarray(p.stability.multipliers)
+    cplx = mu[np.abs(mu.imag) > 1e-9 * np.maximum(1, np.abs(mu))]
+    return float(np.max(np.abs(cplx)) - 1.0) if cplx.size else -1.0
+
+
+def _fold_test(p: BranchPoint) -> float:
+    return float(p.tangent[-1])
+
+
+def _grazing_tests(p: BranchPoint) -> dict[str, float]:
+    out = {}
+    sol = p.solution
+    for i, e in enumerate(sol.system.backlash):
+        if e.half_gap == 0.0:
+            continue
+        lo, hi = sol.extremes(i, "u")
+        b = e.half_gap
+        out[f"e{i + 1}:u_max-b"] = hi - b
+        out[f"e{i + 1}:u_min-b"] = lo - b
+        out[f"e{i + 1}:u_max+b"] = hi + b
+        out[f"e{i + 1}:u_min+b"] = lo + b
+    return out
+
+
+def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
+           test: Callable[[BranchPoint], float], max_iter: int = 20
+           ) -> tuple[BranchPoint | None, bool]:
+    """Regula falsi (Illinois) on the arclength ``s in (0, q.ds)`` from ``p``.
+
+    Located means the test function has fallen to ``1e-8`` of its values at the ends
+    (a bracket shrinking onto a jump of the test function is not a root).
+    """
+    a, fa = 0.0, test(p)
+    b, fb = q.ds, test(q)
+    ftol = 1e-8 * max(abs(fa), abs(fb))
+    if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0 or b <= 0:
+        return None, False
+    best = None
+    side = 0
+    for _ in range(max_iter):
+        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not a < s < b:
+            s = 0.5 * (a + b)
+        r, _ = cont.step_from(p, s)
+        if r is None:
+            return best, False
+        fr = test(r)
+        best = r
+        if abs(fr) <= ftol:
+            return r, True
+        if fr * fb < 0:
+            a, fa = b, fb
+            b, fb = s, fr
+            side = 0
+        else:
+            b, fb = s, fr
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        if abs(b - a) <= 1e-13 * q.ds:
+            break
+    return best, bool(best is not None and abs(test(best)) <= 1e3 * ftol)
+
+
+def _record(cont: Continuation, kind: str, p: BranchPoint, q: BranchPoint,
+            test: Callable[[BranchPoint], float], detail: str = "") -> SpecialPoint:
+    r, ok = locate(cont, p, q, test) if cont.options.locate_events else (None, False)
+    if r is None:
+        fa, fb = test(p), test(q)
+        f = fa / (fa - fb) if fa != fb else 0.5
+        lam = p.lam + f * (q.lam - p.lam)
+        src, ok = (p if abs(fa) <= abs(fb) else q), False
+    else:
+        lam, src = r.lam, r
+    mult = list(np.asarray(src.stability.multipliers)) if src.stability is not None else []
+    return SpecialPoint(kind=kind, lam=float(lam), omega=float(cont.problem.omega(lam)),
+                        located=bool(ok), index=q.index if q.index else len(cont.points),
+                        amplitude=float(src.solution.amplitude()), multipliers=mult,
+                        detail=detail)
+
+
+def detect(cont: Continuation, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:
+    """All special points between ``p`` and ``q``, located where possible."""
+    found: list[SpecialPoint] = []
+    if _fold_test(p) * _fold_test(q) < 0:
+        found.append(_record(cont, "fold", p, q, _fold_test))
+    if p.stability is not None and q.stability is not None:
+        if _pd_test(p) * _pd_test(q) < 0:
+            found.append(_record(cont, "period_doubling", p, q, _pd_test))
+        if _ns_test(p) * _ns_test(q) < 0:
+            found.append(_record(cont, "neimark_sacker", p, q, _ns_test))
+        if _bp_test(p) * _bp_test(q) < 0 and not any(f.kind == "fold" for f in found):
+            # a real multiplier through +1 without a fold: a branch point
+            found.append(_record(cont, "branch_point", p, q, _bp_test))
+    gp, gq = _grazing_tests(p), _grazing_tests(q)
+    for key, val in gp.items():
+        if key in gq and val * gq[key] < 0:
+
+            def graze(r: BranchPoint, key=key) -> float:
+                return _grazing_tests(r)[key]
+
+            found.append(_record(cont, "grazing", p, q, graze, detail=key))
+    return found

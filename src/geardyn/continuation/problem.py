@@ -1,0 +1,94 @@
+"""Problems a continuation driver can trace: ``R(A, lam) = 0`` with its two Jacobians.
+
+The driver only ever calls :meth:`evaluate` and :meth:`solution`; it does not know whether
+``lam`` is the base frequency or a model parameter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geardyn.harmonic.basis import HarmonicBasis
+from geardyn.harmonic.residual import HBProblem
+from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.model.system import System
+
+
+@dataclass
+class FrequencyProblem:
+    """Harmonic balance with the base frequency ``W`` as the continuation parameter."""
+
+    system: System
+    basis: HarmonicBasis
+    method: str = "exact"
+    aft_samples: int | None = None
+    hb: HBProblem = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.hb = HBProblem(self.system, self.basis, self.method, self.aft_samples)
+
+    @property
+    def n_unknowns(self) -> int:
+        return self.hb.n_unknowns
+
+    def evaluate(self, A: np.ndarray, lam: float):
+        R, JA, JW, segments = self.hb.evaluate(A, lam)
+        return R, JA, JW
+
+    def scale(self, A: np.ndarray, lam: float) -> float:
+        return self.hb.scale(A, lam)
+
+    def omega(self, lam: float) -> float:
+        return lam
+
+    def solution(self, A: np.ndarray, lam: float, **diag) -> PeriodicSolution:
+        return PeriodicSolution(self.system, float(lam), self.basis, self.hb.split(A).copy(),
+                                method=self.method, **diag)
+
+
+@dataclass
+class ParameterProblem:
+    """Harmonic balance at fixed ``W`` with a model parameter ``lam`` as continuation
+    parameter; ``build(lam)`` returns the :class:`System` (e.g. a gear pair with c0 = lam).
+
+    ``dR/dlam`` is a central difference of the residual (the system depends on ``lam``
+    through the nondimensionalisation, which is cheap to rebuild but not linear).
+    """
+
+    build: Callable[[float], System]
+    omega_base: float
+    basis: HarmonicBasis
+    method: str = "exact"
+    aft_samples: int | None = None
+    rel_step: float = 1e-6
+    _cache: dict = field(default_factory=dict, init=False)
+
+    def problem(self, lam: float) -> HBProblem:
+        key = float(lam)
+        if key not in self._cache:
+            if len(self._cache) > 8:
+                self._cache.clear()
+            self._cache[key] = HBProblem(self.build(key), self.basis, self.method,
+                                         self.aft_samples)
+        return self._cache[key]
+
+    def evaluate(self, A: np.ndarray, lam: float):
+        R, JA, _, _ = self.problem(lam).evaluate(A, self.omega_base)
+        h = self.rel_step * max(1.0, abs(lam))
+        Rp = self.problem(lam + h).residual(A, self.omega_base)
+        Rm = self.problem(lam - h).residual(A, self.omega_base)
+        return R, JA, (Rp - Rm) / (2 * h)
+
+    def scale(self, A: np.ndarray, lam: float) -> float:
+        return self.problem(lam).scale(A, self.omega_base)
+
+    def omega(self, lam: float) -> float:
+        return self.omega_base
+
+    def solution(self, A: np.ndarray, lam: float, **diag) -> PeriodicSolution:
+        p = self.problem(lam)
+        return PeriodicSolution(p.system, float(self.omega_base), self.basis,
+                                p.split(A).copy(), method=self.method, **diag)
