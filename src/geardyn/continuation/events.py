@@ -16,6 +16,7 @@ import numpy as np
 
 from geardyn.continuation.driver import BranchPoint, Continuation, SpecialPoint
 
+
 def _pd_test(p: BranchPoint) -> float:
     """``det(Phi + I) = prod(1 + mu)``: continuous, changes sign when a real multiplier
     crosses -1 (complex pairs contribute ``|1 + mu|^2 > 0``)."""
