@@ -171,12 +171,12 @@ def test_newton_converges_quadratically_with_contact_loss():
 
 def test_nonconvergence_raises_with_residual():
     system = oscillator(zeta=0.01, b=1.0, f0=0.0, f1=5.0)
+    opts = g.HBOptions(max_iterations=1, homotopy=False)
     with pytest.raises(g.ConvergenceError) as err:
-        g.solve_periodic(system, 1.0, 10, options=g.HBOptions(max_iterations=1))
+        g.solve_periodic(system, 1.0, 10, options=opts)
     assert err.value.residual > 0
     assert "residual" in str(err.value)
-    sol = g.solve_periodic(system, 1.0, 10, options=g.HBOptions(max_iterations=1),
-                           raise_on_failure=False)
+    sol = g.solve_periodic(system, 1.0, 10, options=opts, raise_on_failure=False)
     assert not sol.converged and sol.residual > 1e-10
 
 

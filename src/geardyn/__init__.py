@@ -1,29 +1,64 @@
-"""geardyn: nonlinear dynamics of geared systems with backlash."""
+"""geardyn: nonlinear dynamics of geared systems with backlash.
 
-from geardyn.errors import ConfigError, ConvergenceError, GeardynError, NumericalError
-from geardyn.harmonic.basis import HarmonicBasis
-from geardyn.harmonic.newton import HBOptions, solve_periodic
-from geardyn.harmonic.solution import PeriodicSolution
-from geardyn.model.params import GearPair, GearSystem, preset
-from geardyn.model.system import Backlash, Forcing, System, TrigTerm
+The public API (imported lazily, so that ``import geardyn`` and the CLI start fast):
+
+- model: :class:`GearPair` (SI, seed Table 1 preset), :func:`preset`, the generic
+  :class:`System` with :class:`Backlash` elements, :class:`Forcing` and :class:`TrigTerm`;
+- harmonic balance: :func:`solve_periodic`, :class:`HBOptions`, :class:`HarmonicBasis`,
+  :class:`PeriodicSolution`;
+- continuation: :func:`frequency_response`, :func:`parameter_response`,
+  :class:`ContinuationOptions`;
+- stability: :func:`floquet`, :func:`hill`;
+- time integration: :func:`simulate`, :func:`steady_state`, :class:`TimeResponse`;
+- errors: :class:`GeardynError`, :class:`ConfigError`, :class:`NumericalError`,
+  :class:`ConvergenceError`, :class:`IntegrationError`.
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "Backlash",
-    "ConfigError",
-    "ConvergenceError",
-    "Forcing",
-    "GearPair",
-    "GearSystem",
-    "GeardynError",
-    "HBOptions",
-    "HarmonicBasis",
-    "NumericalError",
-    "PeriodicSolution",
-    "System",
-    "TrigTerm",
-    "__version__",
-    "preset",
-    "solve_periodic",
-]
+_EXPORTS = {
+    "GeardynError": "geardyn.errors",
+    "ConfigError": "geardyn.errors",
+    "NumericalError": "geardyn.errors",
+    "ConvergenceError": "geardyn.errors",
+    "IntegrationError": "geardyn.errors",
+    "GearPair": "geardyn.model.params",
+    "GearSystem": "geardyn.model.params",
+    "preset": "geardyn.model.params",
+    "System": "geardyn.model.system",
+    "Backlash": "geardyn.model.system",
+    "Forcing": "geardyn.model.system",
+    "TrigTerm": "geardyn.model.system",
+    "HarmonicBasis": "geardyn.harmonic.basis",
+    "HBOptions": "geardyn.harmonic.newton",
+    "solve_periodic": "geardyn.harmonic.newton",
+    "PeriodicSolution": "geardyn.harmonic.solution",
+    "frequency_response": "geardyn.continuation.frc",
+    "parameter_response": "geardyn.continuation.frc",
+    "Branch": "geardyn.continuation.frc",
+    "ContinuationOptions": "geardyn.continuation.driver",
+    "floquet": "geardyn.stability.floquet",
+    "hill": "geardyn.stability.hill",
+    "simulate": "geardyn.integrate",
+    "steady_state": "geardyn.integrate",
+    "TimeResponse": "geardyn.integrate",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'geardyn' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,0 +1,1 @@
+"""The ``geardyn`` command line (:mod:`geardyn.cli.main`), one module per subcommand."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import convolve
 
 from geardyn.harmonic.basis import to_complex, two_sided
 
@@ -43,7 +42,15 @@ def eval_onesided(c: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarr
     """Real signal with one-sided complex coefficients ``c`` (and derivatives) at phases ``t``."""
     n = np.arange(c.size)
     w = np.where(n == 0, 1.0, 2.0) * (1j * n) ** derivative
-    return np.real(np.exp(1j * np.multiply.outer(t, n)) @ (c * w))
+    # powers of e^{it} by a running product: one complex exp per phase instead of one per
+    # harmonic (the product's round-off grows like n eps, negligible for n < 10^4)
+    z = np.exp(1j * np.asarray(t, dtype=float))
+    powers = np.empty(np.shape(t) + (c.size,), dtype=complex)
+    powers[..., 0] = 1.0
+    if c.size > 1:
+        powers[..., 1:] = z[..., None]
+        np.cumprod(powers[..., 1:], axis=-1, out=powers[..., 1:])
+    return np.real(powers @ (c * w))
 
 
 def crossings(c: np.ndarray, level: float, n_grid: int) -> np.ndarray:
@@ -133,6 +140,8 @@ def indicator_coefficients(seg: ContactSegments, state: int, kmax: int) -> np.nd
 
 def product_onesided(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
     """One-sided coefficients ``0..kmax`` of the product of two real signals."""
+    from scipy.signal import convolve  # lazy: keeps CLI start-up fast
+
     na, nb = a.size - 1, b.size - 1
     full = convolve(two_sided(a), two_sided(b))
     centre = na + nb

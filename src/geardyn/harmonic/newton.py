@@ -26,6 +26,8 @@ class HBOptions:
     ``tol``: convergence when ``max|R| <= tol * scale`` (scale = largest forcing or linear
     force coefficient). ``max_iterations``: Newton iterations. ``method``: ``exact`` or
     ``aft``. ``aft_samples``: samples per period for AFT (default from the harmonics).
+    ``homotopy``: when Newton from the static state fails, grow the excitation from zero by
+    arclength continuation (its iterations are added to ``iterations``).
     """
 
     tol: float = 1e-10
@@ -33,6 +35,7 @@ class HBOptions:
     method: str = "exact"
     aft_samples: int | None = None
     max_halvings: int = 30
+    homotopy: bool = True
 
     def __post_init__(self) -> None:
         require(np.isfinite(self.tol) and 0 < self.tol < 1, "tol", "in (0, 1)", self.tol)
@@ -72,8 +75,10 @@ def newton(
     while norm > tol and it < max_iterations:
         it += 1
         try:
-            dA = np.linalg.solve(J, -R)
+            dA = J.solve(-R) if hasattr(J, "solve") else np.linalg.solve(J, -R)
         except np.linalg.LinAlgError:
+            if hasattr(J, "solve"):
+                return NewtonResult(A, False, it, norm, tuple(history), "singular Jacobian")
             dA = np.linalg.lstsq(J, -R, rcond=None)[0]
         if not np.all(np.isfinite(dA)):
             return NewtonResult(A, False, it, norm, tuple(history), "singular Jacobian")
@@ -203,7 +208,7 @@ def solve_periodic(
     else:
         A0 = resize_coefficients(initial, system.n_dof, basis).ravel()
     res = _newton_on(problem, omega, A0, options)
-    if not res.converged and initial is None:
+    if not res.converged and initial is None and options.homotopy:
         res = _excitation_homotopy(system, basis, omega, A0, options) or res
     sol = PeriodicSolution(
         system=system,
@@ -227,9 +232,20 @@ def solve_periodic(
     return sol
 
 
+#: above this many harmonics the Woodbury solve beats the dense LU (measured in
+#: benchmarks/bench_hb.py)
+STRUCTURED_MIN_HARMONICS = 40
+
+
 def _newton_on(problem: HBProblem, omega: float, A0: np.ndarray, options: HBOptions
                ) -> NewtonResult:
+    structured = (problem.basis.n_harmonics >= STRUCTURED_MIN_HARMONICS
+                  and problem.system.n_elements >= 1
+                  and problem.system.n_elements < problem.system.n_dof)
+
     def fun(a):
+        if structured:
+            return problem.evaluate_structured(a, omega)
         R, J, _, _ = problem.evaluate(a, omega)
         return R, J
 
@@ -251,8 +267,8 @@ def _excitation_homotopy(
 
     problem = ParameterProblem(system.scaled_excitation, omega, basis, options.method,
                                options.aft_samples)
-    copt = ContinuationOptions(lam_min=-0.5, lam_max=1.0, ds=0.05, ds_max=0.2, ds_min=1e-9,
-                               max_points=2000, tol=options.tol, locate_events=False)
+    copt = ContinuationOptions(lam_min=-0.5, lam_max=1.0, ds=0.05, ds_max=0.2, ds_min=1e-6,
+                               max_points=400, tol=options.tol, locate_events=False)
     cont = Continuation(problem, A0, 0.0, copt, stability=None, n_dof=system.n_dof)
     try:
         points = cont.run()

@@ -166,10 +166,23 @@ class HBProblem:
         self, A: np.ndarray, want_jacobian: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None, list]:
         """Force coefficients ``F_nl(A)``, their Jacobian (``K_n`` term) and contact segments."""
+        F, Ts, segments = self.nonlinear_parts(A, want_jacobian)
+        J = None
+        if want_jacobian:
+            J = np.zeros((self.n_unknowns, self.n_unknowns))
+            for i, T in enumerate(Ts):
+                _add_kron(J, self._loadw[i], T)
+        return F, J, segments
+
+    def nonlinear_parts(
+        self, A: np.ndarray, want_jacobian: bool = True
+    ) -> tuple[np.ndarray, list[np.ndarray], list]:
+        """Force coefficients and, per element, the harmonic-space matrix ``T_e`` of
+        ``k g'(u)`` (the Jacobian is ``sum_e (load_e w_e^T) (x) T_e``)."""
         N = self.basis.n_harmonics
         n = self.system.n_dof
         F = np.zeros((n, self.basis.size))
-        J = np.zeros((self.n_unknowns, self.n_unknowns)) if want_jacobian else None
+        Ts = []
         segments = []
         for i, e in enumerate(self.elements):
             u = self.element_u(A, i)
@@ -182,13 +195,25 @@ class HBProblem:
             segments.append(seg)
             F += np.outer(e.load, to_real(fc, N))
             if want_jacobian:
-                T = real_product_matrix(c2, N)
-                _add_kron(J, self._loadw[i], T)
-        return F.ravel(), J, segments
+                Ts.append(real_product_matrix(c2, N))
+        return F.ravel(), Ts, segments
+
+    def linear_apply(self, A: np.ndarray, omega: float) -> np.ndarray:
+        """``L(W) A`` without forming ``L``: ``K X + nu C X D^T + nu^2 M X (D^2)^T``."""
+        nu = self.basis.frequency(omega)
+        X = self.split(A)
+        s = self.system
+        Xd = np.zeros_like(X)
+        n = np.arange(1, self.basis.n_harmonics + 1)
+        Xd[:, 1::2] = n * X[:, 2::2]
+        Xd[:, 2::2] = -n * X[:, 1::2]
+        Xdd = np.zeros_like(X)
+        Xdd[:, 1:] = -(self.basis.orders[1:] ** 2) * X[:, 1:]
+        return (s.stiffness @ X + nu * (s.damping @ Xd) + nu**2 * (s.mass @ Xdd)).ravel()
 
     def residual(self, A: np.ndarray, omega: float) -> np.ndarray:
         F, _, _ = self.nonlinear(A, want_jacobian=False)
-        return self.linear_matrix(omega) @ A + F - self.forcing(omega)
+        return self.linear_apply(A, omega) + F - self.forcing(omega)
 
     def evaluate(
         self, A: np.ndarray, omega: float
@@ -201,10 +226,24 @@ class HBProblem:
         JW = self.linear_matrix_domega(omega) @ A - self.forcing_domega(omega)
         return R, JA, JW, segments
 
+    def evaluate_structured(self, A: np.ndarray, omega: float):
+        """Residual and a factorised Jacobian with ``solve`` (Woodbury, see ``linsolve``);
+        for many harmonics far cheaper than the dense ``K_m``."""
+        from geardyn.harmonic.linsolve import WoodburyJacobian
+
+        F, Ts, _ = self.nonlinear_parts(A)
+        R = self.linear_apply(A, omega) + F - self.forcing(omega)
+        s = self.system
+        jac = WoodburyJacobian(
+            s.mass, s.damping, s.stiffness, [e.load for e in self.elements],
+            [e.coordinate for e in self.elements], [float(e.stiffness[0]) for e in self.elements],
+            Ts, self.basis.frequency(omega), self.basis.n_harmonics)
+        return R, jac
+
     def scale(self, A: np.ndarray, omega: float) -> float:
         """Magnitude against which residuals are judged (forcing and linear forces)."""
         P = self.forcing(omega)
-        KA = self._klin @ A
+        KA = self.system.linear_stiffness() @ self.split(A)
         return float(max(np.max(np.abs(P), initial=0.0), np.max(np.abs(KA), initial=0.0),
                          1e-300))
 

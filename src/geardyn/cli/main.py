@@ -1,0 +1,146 @@
+"""The ``geardyn`` command line.
+
+``main(argv) -> int`` parses the arguments, runs one subcommand and maps every outcome to an
+exit status with at most one line on stderr:
+
+* 0: success;
+* 2: bad input (unknown option, malformed number, missing file, unwritable output folder,
+  contradictory options, invalid parameter): ``geardyn: error: ...``;
+* 3: numerical failure (:class:`~geardyn.errors.NumericalError`, e.g. no convergence):
+  ``geardyn: numerical failure: ...`` with where and the residual; finished results are kept;
+* 1: anything unexpected: ``geardyn: internal error: ...`` (``--debug`` shows the traceback).
+
+Subcommands live in one module each, listed in :data:`COMMANDS`. A subcommand module defines
+
+* ``NAME`` (the subcommand), ``HELP`` (one line for ``geardyn --help``), ``DESCRIPTION``
+  (for its own ``--help``; state the units) and optionally ``EPILOG``;
+* ``add_arguments(parser)``: its options, usually via
+  :func:`geardyn.cli.common.add_problem_options` / :func:`~geardyn.cli.common.add_output_options`;
+* ``run(args) -> int``: the work (``args.argv`` holds the raw argument list).
+
+Module-level imports of a subcommand must stay light (numpy at most): ``geardyn --help``
+imports every subcommand module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+import warnings
+from collections.abc import Sequence
+from types import ModuleType
+
+from geardyn.cli.common import UsageError, add_debug_option
+from geardyn.errors import ConfigError, NumericalError
+
+#: subcommand modules, in ``--help`` order; adding a subcommand = adding its module here
+COMMANDS: tuple[str, ...] = (
+    "geardyn.cli.check",
+    "geardyn.cli.solve",
+)
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_USAGE = 2
+EXIT_NUMERICAL = 3
+EXIT_INTERRUPTED = 130
+
+DESCRIPTION = """\
+Nonlinear dynamics of gear pairs with backlash: periodic steady states by the incremental
+harmonic balance method. Gear parameters are SI; the solver works in dimensionless form
+(tau = w0 t, frequencies in units of w0). Run 'geardyn COMMAND --help' for the units of each
+command."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse without the usage dump: every parse error becomes one :class:`UsageError`."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        command = self.prog.removeprefix("geardyn").strip()
+        raise UsageError(f"{command}: {message}" if command else message)
+
+
+def load_commands() -> list[ModuleType]:
+    """Import the subcommand modules of :data:`COMMANDS` and check their interface."""
+    modules = []
+    for name in COMMANDS:
+        module = importlib.import_module(name)
+        for attr in ("NAME", "HELP", "DESCRIPTION", "add_arguments", "run"):
+            if not hasattr(module, attr):
+                raise TypeError(f"subcommand module {name} lacks {attr}")
+        modules.append(module)
+    return modules
+
+
+def build_parser() -> ArgumentParser:
+    """The full parser: global options and one sub-parser per registered subcommand."""
+    from geardyn import __version__
+
+    parser = ArgumentParser(prog="geardyn", description=DESCRIPTION, allow_abbrev=False,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"geardyn {__version__}")
+    add_debug_option(parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    for module in load_commands():
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.DESCRIPTION,
+                           epilog=getattr(module, "EPILOG", None), allow_abbrev=False,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``geardyn`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    args_list = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
+    debug = "--debug" in args_list  # known even when parsing fails
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            parser = build_parser()
+            args = parser.parse_args(args_list)
+            if args.command is None:
+                names = ", ".join(m.rsplit(".", 1)[-1] for m in COMMANDS)
+                raise UsageError(f"missing command (choose from {names}; see geardyn --help)")
+            args.argv = args_list
+            return int(args.run(args) or EXIT_OK)
+        except SystemExit as exc:  # --help and --version exit through argparse
+            code = exc.code
+            return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)
+        except ConfigError as exc:
+            return _fail(EXIT_USAGE, "error", str(exc), debug)
+        except NumericalError as exc:
+            return _fail(EXIT_NUMERICAL, "numerical failure", str(exc), debug)
+        except KeyboardInterrupt:
+            return _fail(EXIT_INTERRUPTED, "error", "interrupted", debug)
+        except Exception as exc:
+            hint = "" if debug else " (run with --debug for the traceback)"
+            return _fail(EXIT_INTERNAL, "internal error",
+                         f"{type(exc).__name__}: {exc}{hint}", debug)
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+def _fail(status: int, kind: str, message: str, debug: bool) -> int:
+    if debug:
+        traceback.print_exc(file=sys.stderr)
+    print(f"geardyn: {kind}: {_one_line(message)}", file=sys.stderr)
+    return status
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    """Warnings as one line each (``geardyn: warning: ...``), not the default two."""
+    print(f"geardyn: warning: {_one_line(str(message))}", file=sys.stderr)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split()) or "(no message)"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    entry()

@@ -1,0 +1,258 @@
+"""Result records of a periodic solution: JSON summary, waveform table, dataset and figure.
+
+These turn a :class:`~geardyn.harmonic.solution.PeriodicSolution` of a
+:class:`~geardyn.io.config.Problem` into the files of ``geardyn solve`` (and are meant to be
+reused by later subcommands): :func:`solution_record` (``solution.json``),
+:func:`waveform_columns` (``waveform.csv``), :func:`solution_dataset` (``solution.nc``) and
+:func:`waveform_figure` (``waveform.png``).
+
+Conventions: ``tau = w0 t``; columns ``x1..xn`` are the DOFs, ``q`` (gear pair) or
+``q1..qm`` (generic system) the element coordinates ``q = w . x``, ``u`` the dead-zone
+argument ``q - E(tau)``, ``v1..vn`` the velocities ``dx/dtau``; for a gear pair
+``dte_m = bc q`` is the dynamic transmission error in metres.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from geardyn.io.config import Problem
+
+UNITS_GEAR = {
+    "tau": "dimensionless (tau = w0 t)",
+    "x": "dimensionless (x_i = rb_i theta_i / bc)",
+    "v": "dimensionless (dx/dtau)",
+    "q": "dimensionless (q = x1 - x2)",
+    "u": "dimensionless (u = q - E(tau))",
+    "dte_m": "m (dte = bc q)",
+    "omega": "dimensionless (w1/w0)",
+    "omega_base": "dimensionless (W, base frequency in units of w0)",
+    "omega_mesh": "dimensionless (we/w0 = z1 omega)",
+}
+UNITS_SYSTEM = {
+    "tau": "dimensionless",
+    "x": "dimensionless",
+    "v": "dimensionless (dx/dtau)",
+    "q": "dimensionless (q_e = w_e . x)",
+    "u": "dimensionless (u_e = q_e - E_e(tau))",
+    "omega": "dimensionless (W)",
+    "omega_base": "dimensionless (W)",
+}
+
+
+def units(problem: Problem) -> dict[str, str]:
+    return dict(UNITS_GEAR if problem.is_gear_pair else UNITS_SYSTEM)
+
+
+def element_names(problem: Problem) -> list[str]:
+    """``q`` for the gear pair's mesh; ``q1..qm`` for the elements of a generic system."""
+    m = problem.system.n_elements
+    return ["q"] if problem.is_gear_pair and m == 1 else [f"q{e + 1}" for e in range(m)]
+
+
+def sample_times(sol: Any, n_samples: int) -> np.ndarray:
+    """``n_samples`` uniform instants over one solution period (end point excluded)."""
+    return np.arange(n_samples) * (sol.period / n_samples)
+
+
+def waveform_columns(problem: Problem, sol: Any, n_samples: int) -> dict[str, np.ndarray]:
+    """The waveform table over one period, in the column order of ``waveform.csv``.
+
+    Gear pair: ``tau, x1, x2, q, dte_m, u, v1, v2``; generic system:
+    ``tau, x1..xn, q1..qm, u1..um, v1..vn``. Evaluated exactly from the Fourier
+    coefficients at every sample (no FFT, so any ``n_samples`` works).
+    """
+    tau = sample_times(sol, n_samples)
+    x = np.atleast_2d(sol.displacement(tau))
+    v = np.atleast_2d(sol.velocity(tau))
+    n = problem.system.n_dof
+    q_names = element_names(problem)
+    cols: dict[str, np.ndarray] = {"tau": tau}
+    for i in range(n):
+        cols[f"x{i + 1}"] = x[i]
+    qs = {name: sol.q(tau, e) for e, name in enumerate(q_names)}
+    us = {"u" + name[1:]: sol.u(tau, e) for e, name in enumerate(q_names)}
+    cols.update(qs)
+    if problem.gear is not None and q_names == ["q"]:
+        cols["dte_m"] = problem.gear.dte_scale * qs["q"]
+    cols.update(us)
+    for i in range(n):
+        cols[f"v{i + 1}"] = v[i]
+    return cols
+
+
+def solution_record(problem: Problem, sol: Any, omega: float, **extra: Any) -> dict[str, Any]:
+    """The JSON summary of a periodic solution (``solution.json``).
+
+    Frequencies (``omega`` as given, base ``W``, mesh), the solution (harmonic numbers,
+    coefficients per DOF, convergence), impact regime and amplitude per element, every
+    parameter and solver setting used, and ``extra`` (e.g. the command line).
+    """
+    from geardyn import __version__
+
+    base = sol.as_dict()
+    impacts = []
+    for e, (name, info) in enumerate(zip(element_names(problem), base.pop("impact"),
+                                         strict=True)):
+        lo, hi = sol.extremes(e, "q")
+        item = {"element": e + 1, "name": name, **info, "q_min": lo, "q_max": hi,
+                "q_amplitude": 0.5 * (hi - lo)}
+        if problem.gear is not None:
+            item["dte_amplitude_m"] = problem.gear.dte_scale * item["q_amplitude"]
+        impacts.append(item)
+    record: dict[str, Any] = {
+        "geardyn_version": __version__,
+        "model": problem.model,
+        "omega": float(omega),
+        "omega_base": float(sol.omega),
+        "omega_mesh": problem.omega_mesh(omega),
+        "mesh_harmonic": problem.gear.mesh_harmonic if problem.gear is not None else None,
+        "omega_meaning": problem.omega_meaning(),
+        **base,
+        "elements": impacts,
+        "parameters": problem.parameters(),
+        "solver": problem.solver_settings(),
+        "units": units(problem),
+    }
+    if problem.gear is not None:
+        record["dimensionless"] = problem.gear.pair.dimensionless()
+    record.update(extra)
+    return record
+
+
+def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str, np.ndarray],
+                     *, record: dict[str, Any] | None = None,
+                     attrs: dict[str, Any] | None = None) -> Any:
+    """Self-describing :class:`xarray.Dataset` of the solution (``solution.nc``).
+
+    Variables: ``coefficients(dof, coefficient)`` with ``harmonic_number`` and
+    ``component`` (mean/cos/sin) per coefficient, the waveform ``x, v (dof, tau)``,
+    ``q, u (element, tau)``, ``dte_m(tau)`` for a gear pair and ``residual_history``.
+    Attributes carry every parameter and option (JSON strings), the frequencies, the
+    convergence data, the geardyn version and whatever ``attrs`` adds (the command line).
+    ``record`` is :func:`solution_record`'s result if already at hand (saves recomputing it).
+    """
+    import xarray as xr
+
+    from geardyn.io.store import nc_attrs
+
+    u = units(problem)
+    n = problem.system.n_dof
+    dofs = [f"x{i + 1}" for i in range(n)]
+    q_names = element_names(problem)
+    orders = np.asarray(sol.harmonic_numbers)
+    component = np.array(["mean"] + ["cos", "sin"] * int(sol.basis.n_harmonics))
+    tau = columns["tau"]
+    data_vars: dict[str, Any] = {
+        "coefficients": (("dof", "coefficient"), np.asarray(sol.coefficients),
+                         {"long_name": "real Fourier coefficients [a0, a1, b1, ...] of x in the "
+                          "phase W tau / subharmonic", "units": u["x"]}),
+        "x": (("dof", "tau"), np.stack([columns[d] for d in dofs]),
+              {"long_name": "displacement", "units": u["x"]}),
+        "v": (("dof", "tau"), np.stack([columns[f"v{i + 1}"] for i in range(n)]),
+              {"long_name": "velocity dx/dtau", "units": u["v"]}),
+        "residual_history": (("iteration",), np.asarray(sol.history, dtype=float),
+                             {"long_name": "relative residual max-norm per Newton iteration"}),
+    }
+    if q_names:
+        data_vars["q"] = (("element", "tau"), np.stack([columns[k] for k in q_names]),
+                          {"long_name": "element coordinate q = w . x", "units": u["q"]})
+        data_vars["u"] = (("element", "tau"), np.stack([columns["u" + k[1:]] for k in q_names]),
+                          {"long_name": "dead-zone argument u = q - E", "units": u["u"]})
+    if "dte_m" in columns:
+        data_vars["dte_m"] = (("tau",), columns["dte_m"],
+                              {"long_name": "dynamic transmission error bc q", "units": "m"})
+    coords = {
+        "tau": ("tau", tau, {"long_name": "dimensionless time", "units": u["tau"]}),
+        "dof": ("dof", np.array(dofs)),
+        "coefficient": ("coefficient", np.arange(orders.size)),
+        "harmonic_number": ("coefficient", orders,
+                            {"long_name": "harmonic of the basis frequency W/subharmonic"}),
+        "component": ("coefficient", component),
+        "element": ("element", np.arange(1, len(q_names) + 1)),
+        "iteration": ("iteration", np.arange(len(sol.history))),
+    }
+    record = record if record is not None else solution_record(problem, sol, omega)
+    meta = {
+        "title": "geardyn periodic solution (harmonic balance)",
+        "geardyn_version": record["geardyn_version"],
+        "model": problem.model,
+        "omega": float(omega),
+        "omega_base": float(sol.omega),
+        "omega_mesh": record["omega_mesh"],
+        "omega_meaning": record["omega_meaning"],
+        "converged": bool(sol.converged),
+        "iterations": int(sol.iterations),
+        "residual": float(sol.residual),
+        "method": sol.method,
+        "n_harmonics": int(sol.basis.n_harmonics),
+        "subharmonic": int(sol.basis.subharmonic),
+        "parameters": record["parameters"],
+        "solver": record["solver"],
+        "elements": record["elements"],
+        "units": u,
+        "config_toml": problem.to_toml(),
+        **(attrs or {}),
+    }
+    if problem.gear is not None:
+        meta["dimensionless"] = record["dimensionless"]
+    return xr.Dataset(data_vars, coords=coords, attrs=nc_attrs(meta))
+
+
+def waveform_figure(problem: Problem, sol: Any, omega: float,
+                    columns: dict[str, np.ndarray]) -> Any:
+    """Figure of the waveform: the DOFs (top) and the element coordinate(s) (bottom)."""
+    from matplotlib.figure import Figure  # no pyplot: no global state, no GUI backend
+
+    fig = Figure(figsize=(8.0, 6.0), layout="constrained")
+    ax_x, ax_q = fig.subplots(2, 1, sharex=True)
+    tau = columns["tau"]
+    for i in range(problem.system.n_dof):
+        ax_x.plot(tau, columns[f"x{i + 1}"], label=f"x{i + 1}", lw=1.0)
+    ax_x.set_ylabel("x_i = rb_i theta_i / bc [-]" if problem.is_gear_pair
+                    else "x_i [dimensionless]")
+    ax_x.legend(loc="best", fontsize="small")
+    ax_x.grid(True, alpha=0.3)
+    elements = problem.system.backlash
+    if "dte_m" in columns:
+        b_m = problem.gear.dte_scale * elements[0].half_gap  # type: ignore[union-attr]
+        ax_q.plot(tau, columns["dte_m"], lw=1.0, label="dte")
+        # the gap is on u = q - E; plotting E +- b shows where contact is made
+        e_m = problem.gear.dte_scale * (columns["q"] - columns["u"])  # type: ignore[union-attr]
+        ax_q.plot(tau, e_m + b_m, "k--", lw=0.7, label="E +- b")
+        ax_q.plot(tau, e_m - b_m, "k--", lw=0.7)
+        ax_q.set_ylabel("dte = bc q [m]")
+    else:
+        for e, name in enumerate(element_names(problem)):
+            line = ax_q.plot(tau, columns[name], lw=1.0, label=name)[0]
+            off = columns[name] - columns["u" + name[1:]]
+            b = elements[e].half_gap
+            ax_q.plot(tau, off + b, "--", lw=0.7, color=line.get_color())
+            ax_q.plot(tau, off - b, "--", lw=0.7, color=line.get_color())
+        ax_q.set_ylabel("q_e = w_e . x [dimensionless]")
+    if ax_q.lines:
+        ax_q.legend(loc="best", fontsize="small")
+    ax_q.grid(True, alpha=0.3)
+    ax_q.set_xlabel("tau = w0 t [dimensionless]" if problem.is_gear_pair
+                    else "tau [dimensionless]")
+    fig.suptitle(figure_title(problem, sol, omega), fontsize="medium")
+    return fig
+
+
+def figure_title(problem: Problem, sol: Any, omega: float) -> str:
+    """Two-line title naming the frequencies, the key parameters and the solver."""
+    status = "converged" if sol.converged else "NOT converged"
+    solver = (f"N = {sol.basis.n_harmonics} harmonics ({sol.method}), {status}, "
+              f"residual {sol.residual:.2e}")
+    if problem.gear is not None:
+        p = problem.gear.pair
+        name = f"preset {problem.preset}" if problem.preset else "gear pair"
+        return (f"{name}: omega = w1/w0 = {omega:.6g}, W = {sol.omega:.6g}, "
+                f"we/w0 = {problem.omega_mesh(omega):.6g}\n"
+                f"c0 = {p.c0:g}, e0 = {p.e0:g}, f0 = {p.f0:g}, b/bc = {p.b / p.bc:g}, "
+                f"bc = {p.bc:g} m; {solver}")
+    s = problem.system
+    return (f"system: {s.n_dof} DOF, {s.n_elements} element(s), W = {sol.omega:.6g}\n"
+            f"half gaps {[e.half_gap for e in s.backlash]}; {solver}")
