@@ -285,16 +285,17 @@ def test_top_level_help_and_version(capsys):
 
 def test_registry_modules_follow_the_interface():
     modules = cli_main.load_commands()
-    assert [m.NAME for m in modules] == ["check", "solve"]
+    names = [m.NAME for m in modules]
+    assert names[:2] == ["check", "solve"] and len(set(names)) == len(names)
+    assert names == [m.rsplit(".", 1)[-1] for m in cli_main.COMMANDS]
 
 
 def test_help_does_not_import_heavy_libraries():
-    # scipy is imported by geardyn/__init__ (harmonic.exact) today, so it is not checked here
     code = ("import sys; from geardyn.cli.main import main; "
             "import contextlib, io\n"
             "with contextlib.redirect_stdout(io.StringIO()):\n"
             "    assert main(['--help']) == 0 and main(['solve', '--help']) == 0\n"
-            "heavy = [m for m in ('matplotlib', 'xarray', 'numba', 'pydantic', 'dask') "
+            "heavy = [m for m in ('matplotlib', 'xarray', 'numba', 'pydantic', 'dask', 'scipy') "
             "if m in sys.modules]\n"
             "assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -39,6 +39,7 @@ from geardyn.errors import ConfigError, NumericalError
 COMMANDS: tuple[str, ...] = (
     "geardyn.cli.check",
     "geardyn.cli.solve",
+    "geardyn.cli.frc",
 )
 
 EXIT_OK = 0

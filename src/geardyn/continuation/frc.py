@@ -103,8 +103,8 @@ def default_options(lam_from: float, lam_to: float, **overrides) -> Continuation
     kw = dict(
         lam_min=min(lam_from, lam_to),
         lam_max=max(lam_from, lam_to),
-        ds=span / 80,
-        ds_max=span / 25,
+        ds=span / 100,
+        ds_max=span / 60,
         ds_min=span * 1e-9,
         direction=1 if lam_to >= lam_from else -1,
     )

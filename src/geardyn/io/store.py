@@ -160,6 +160,8 @@ def _as_list(values: Any) -> list[Any]:
 
 
 def _cell(value: Any) -> str:
+    if value is None:  # not applicable (e.g. omega_mesh of a generic system): empty cell
+        return ""
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, bool):

@@ -23,25 +23,18 @@ SPECIAL_MARKERS = {
 }
 
 
-def _plt():
-    import matplotlib
+def _figure(figsize):
+    """A figure without pyplot: no global state, no GUI backend, nothing to close."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(figsize=figsize, layout="constrained")
 
 
 def save(fig, path: str | Path) -> Path:
-    """Save atomically (temporary file, then rename) and close the figure."""
-    import os
+    """Save atomically (temporary file, then rename)."""
+    from geardyn.io.store import write_figure
 
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=130, bbox_inches="tight")
-    os.replace(tmp, path)
-    _plt().close(fig)
-    return path
+    return write_figure(path, fig)
 
 
 def _title(fig_or_ax, title: str | None) -> None:
@@ -52,8 +45,8 @@ def _title(fig_or_ax, title: str | None) -> None:
 def waveform_figure(columns: Mapping[str, np.ndarray], *, title: str | None = None,
                     dte_unit: str | None = None):
     """Displacements and mesh coordinate over one period."""
-    plt = _plt()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig = _figure((7, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
     tau = np.asarray(columns["tau"])
     for name in columns:
         if name.startswith("x") and name[1:].isdigit():
@@ -77,10 +70,9 @@ def waveform_figure(columns: Mapping[str, np.ndarray], *, title: str | None = No
 def compare_figure(hb: Mapping[str, np.ndarray], tm: Mapping[str, np.ndarray], *,
                    title: str | None = None, labels=("IHBM", "Newmark")):
     """Seed Fig. 3: HB steady-state waveform (circles) over the time integration (line)."""
-    plt = _plt()
     names = [n for n in hb if n.startswith("x") and n[1:].isdigit()]
-    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.6 * len(names)), sharex=True,
-                             squeeze=False)
+    fig = _figure((7, 2.6 * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
     step = max(1, len(hb["tau"]) // 48)
     for ax, name in zip(axes[:, 0], names, strict=True):
         ax.plot(tm["tau"], tm[name], "-", color="tab:blue", lw=1.2, label=labels[1])
@@ -107,8 +99,8 @@ def frc_figure(
     """Amplitude-frequency curves: stable solid, unstable dashed, colour = impact regime,
     special points marked. Each curve is a mapping with ``x``, ``amplitude``, ``stable``,
     ``impact`` arrays (and optionally ``branch``)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig = _figure((7.5, 5))
+    ax = fig.subplots()
     seen = set()
     linestyles = ["-", "-", "-", "-"]
     for k, c in enumerate(curves):

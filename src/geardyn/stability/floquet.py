@@ -187,7 +187,24 @@ def _chain(factors: np.ndarray) -> np.ndarray:
 def _exact_factors(system: System, omega: float, schedule: ContactSchedule) -> np.ndarray:
     """``expm(A_k dtau_k)`` of every interval (``A`` constant there)."""
     A = variational_matrices(system, omega, schedule.chi, np.zeros(schedule.n_intervals))
-    return scipy.linalg.expm(A * schedule.durations[:, None, None])
+    out = np.empty_like(A)
+    # A depends only on the contact state: one eigendecomposition per distinct state, then
+    # exp(A dt) = V exp(L dt) V^-1 per interval (expm per interval costs 10-100x more);
+    # an ill-conditioned eigenbasis (near-defective A) falls back to expm
+    states = [tuple(row) for row in np.asarray(schedule.chi)]
+    cache: dict[tuple, tuple | None] = {}
+    for k, key in enumerate(states):
+        if key not in cache:
+            lam, V = np.linalg.eig(A[k])
+            cache[key] = (lam, V, np.linalg.inv(V)) if np.linalg.cond(V) < 1e6 else None
+        dec = cache[key]
+        dt = schedule.durations[k]
+        if dec is None:
+            out[k] = scipy.linalg.expm(A[k] * dt)
+        else:
+            lam, V, Vi = dec
+            out[k] = np.real((V * np.exp(lam * dt)) @ Vi)
+    return out
 
 
 def _commutator(a: np.ndarray, b: np.ndarray) -> np.ndarray:

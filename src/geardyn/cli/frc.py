@@ -1,0 +1,350 @@
+"""``geardyn frc``: amplitude-frequency curves by pseudo-arclength continuation, with the
+Floquet stability of every point, folds, jumps, period doubling, grazing (seed Figs. 4-7b)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from geardyn.cli import common
+
+NAME = "frc"
+HELP = "amplitude-frequency curve by continuation, with stability, folds, jumps, impacts"
+DESCRIPTION = """\
+Trace the periodic steady states from --from to --to by pseudo-arclength continuation of the
+harmonic balance solution (through every turning point), with the Floquet multipliers of every
+point (exact monodromy of the piecewise-linear flow), and write to --out DIR:
+  frc.csv      one row per point: omega,omega_mesh,amplitude,q_max,q_min,q_mean,rms_dte_m,
+               stable,impact,max_multiplier,branch (with --param NAME a leading NAME column;
+               with --family a column for the family value; with --compare-linear a 'curve'
+               column, nonlinear or linear)
+  points.json  special points (fold, period_doubling, neimark_sacker, branch_point, grazing:
+               kind, omega, located or only bracketed, multipliers), jump frequencies of up-
+               and down-sweeps, and why each branch stopped
+  frc.png      the curves: stable solid, unstable dashed, colour = impact regime, special
+               points marked;  frc.nc  the dataset;  config.toml, run.json
+Units: omega = w1/w0 (dimensionless rotational frequency of gear 1) for a gear pair, W for a
+generic [system]; omega_mesh = z1 omega; amplitude, q_* are the dimensionless q = x1 - x2
+(first element); rms_dte_m is the RMS of the fluctuating dynamic transmission error bc q in
+metres; max_multiplier is the largest Floquet multiplier modulus (stable when < 1).
+An interrupted run (Ctrl-C, kill) resumes from its last checkpoint when run again."""
+
+EPILOG = common.parameter_help()
+
+CHECKPOINT = "frc.checkpoint.json"
+
+
+def _family(text: str) -> tuple[str, list[float]]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"must be NAME=v1,v2,... (got {text!r})")
+    name, _, values = text.partition("=")
+    name = name.strip()
+    try:
+        vals = [float(v) for v in values.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"values must be numbers (got {values!r})") from None
+    if not name or not vals or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"must be NAME=v1,v2,... of finite numbers "
+                                         f"(got {text!r})")
+    return name, vals
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--from", dest="start", metavar="W1", type=common.finite_float,
+                        required=True, help="start of the range (omega, dimensionless; or the "
+                        "parameter's value in its unit with --param NAME)")
+    parser.add_argument("--to", dest="stop", metavar="W2", type=common.finite_float,
+                        required=True, help="end of the range (same unit as --from)")
+    parser.add_argument("--param", default="omega", metavar="omega|NAME",
+                        help="continuation parameter: omega (default) or a gear parameter "
+                        "(c0, e0, f0, Tdm, km, b, ..., SI units) at fixed --omega")
+    parser.add_argument("--omega", metavar="W", type=common.positive_float,
+                        help="fixed frequency (dimensionless) for --param NAME")
+    parser.add_argument("--family", metavar="NAME=v1,v2,...", type=_family,
+                        help="one curve per value of a gear parameter (SI units), e.g. "
+                        "c0=0.5,1,2")
+    parser.add_argument("--compare-linear", action="store_true",
+                        help="overlay the curve without backlash (b = 0, seed Fig. 4)")
+    parser.add_argument("--max-points", metavar="N", type=common.positive_int, default=1000,
+                        help="bound on the points per curve (count; default 1000)")
+    parser.add_argument("--step", metavar="DS", type=common.positive_float,
+                        help="initial arclength step (dimensionless; default range/100)")
+    parser.add_argument("--max-step", metavar="DS", type=common.positive_float,
+                        help="largest arclength step (dimensionless; default range/60)")
+    parser.add_argument("--no-stability", action="store_true",
+                        help="skip the Floquet multipliers (faster; stable column empty)")
+    common.add_problem_options(parser)
+    common.add_output_options(parser)
+
+
+def _curves(problem, args):
+    """(label dict, System builder of the continuation parameter) per requested curve."""
+    from geardyn.errors import ConfigError
+
+    pair = problem.pair
+    specs = []
+    family_name, family_values = args.family if args.family else (None, [None])
+    if family_name is not None and pair is None:
+        raise ConfigError("--family: needs a gear pair (a generic [system] has no named "
+                          "parameters)")
+    for value in family_values:
+        base_pair = pair.replace(**{family_name: value}) if family_name else pair
+        label = {family_name: value} if family_name else {}
+        specs.append((label | ({"curve": "nonlinear"} if args.compare_linear else {}),
+                      base_pair, problem.system if base_pair is None else None, False))
+        if args.compare_linear:
+            specs.append((label | {"curve": "linear"}, base_pair,
+                          problem.system if base_pair is None else None, True))
+    return family_name, specs
+
+
+def run(args: argparse.Namespace) -> int:
+    problem = common.resolve_problem(args)
+    from geardyn.errors import ConfigError
+
+    param = args.param
+    if param != "omega":
+        if problem.pair is None:
+            raise ConfigError(f"--param {param}: a generic [system] supports --param omega only")
+        from geardyn.model.params import PARAMETERS
+
+        if param not in PARAMETERS:
+            raise ConfigError(f"--param {param}: unknown gear parameter (known: omega, "
+                              f"{', '.join(PARAMETERS)})")
+        if args.omega is None:
+            raise ConfigError(f"--param {param}: needs --omega (the fixed frequency)")
+        for v in (args.start, args.stop):
+            problem.pair.replace(**{param: v})  # validates the range ends
+    elif args.start <= 0 or args.stop <= 0:
+        raise ConfigError(f"--from/--to: frequencies must be > 0 (got {args.start}, "
+                          f"{args.stop})")
+    if args.start == args.stop:
+        raise ConfigError(f"--to: must differ from --from (both {args.start})")
+    family_name, specs = _curves(problem, args)
+    if family_name is not None:
+        for v in args.family[1]:
+            problem.pair.replace(**{family_name: v})
+        if family_name == param:
+            raise ConfigError(f"--family {family_name}: is also the continuation parameter")
+    identity = {"param": param, "from": args.start, "to": args.stop, "omega": args.omega,
+                "family": list(args.family) if args.family else None,
+                "compare_linear": args.compare_linear, "max_points": args.max_points,
+                "step": args.step, "max_step": args.max_step,
+                "stability": not args.no_stability, "preset": problem.preset,
+                "problem": problem.document}
+    out = common.open_output(args, NAME, identity)
+    with out.guard():
+        result = _compute(problem, args, specs, out)
+        _write(problem, args, out, result, family_name)
+        out.complete(points=len(result["rows"]), stop_reasons=result["stop_reasons"])
+    n_sp = len(result["special"])
+    print(f"frc: {len(specs)} curve(s), {len(result['rows'])} points, {n_sp} special points "
+          f"in {result['seconds']:.2f} s of computation")
+    for reason in result["stop_reasons"]:
+        print(f"  stopped: {reason}")
+    for j in result["jumps"]:
+        print(f"  {j['kind']} at {param} = {j['at']:.6g}"
+              + ("" if j["located"] else " (bracketed)"))
+    print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
+    return 0
+
+
+def _build_system(problem, pair, system, linear, param, value):
+    if pair is not None:
+        if param != "omega":
+            pair = pair.replace(**{param: value})
+        if linear:
+            pair = pair.replace(b=0.0)
+        return pair.to_system()
+    return system.with_half_gaps(0.0) if linear else system
+
+
+def _compute(problem, args, specs, out) -> dict:
+    from geardyn.analysis.measures import solution_row
+    from geardyn.continuation.frc import default_options, frequency_response, parameter_response
+    from geardyn.errors import ConfigError, ConvergenceError, NumericalError
+
+    param = args.param
+    checkpoint = _read_checkpoint(out.file(CHECKPOINT)) if out.resumed else None
+    done = {c["key"] for c in (checkpoint or {}).get("curves", [])}
+    curves = list((checkpoint or {}).get("curves", []))
+    hb_options = problem.hb_options()
+    basis = problem.basis()
+    t_total = 0.0
+    for index, (label, pair, system, linear) in enumerate(specs):
+        key = f"{index}:" + ",".join(f"{k}={v}" for k, v in sorted(label.items()))
+        if key in done:
+            continue
+        start = time.perf_counter()
+        if param == "omega":
+            gs = _build_system(problem, pair, system, linear, param, None)
+            sysm = gs.system if pair is not None else gs
+            to_w = gs.base_frequency if pair is not None else float
+            lam_from, lam_to = to_w(args.start), to_w(args.stop)
+            mesh = gs.omega_mesh if pair is not None else None
+            omega_of = (lambda W, gs=gs: gs.omega_from_base(W)) if pair is not None else float
+            dte = gs.dte_scale if pair is not None else None
+        else:
+            gs0 = _build_system(problem, pair, None, linear, param, args.start)
+            gs1 = _build_system(problem, pair, None, linear, param, args.stop)
+            if gs0.base_per_omega != gs1.base_per_omega:
+                raise ConfigError(f"--param {param}: the range switches the torque fluctuation "
+                                  f"on or off (it changes the base frequency); keep both ends "
+                                  f"on one side of 0")
+            lam_from, lam_to = args.start, args.stop
+            W = gs0.base_frequency(args.omega)
+            mesh = gs0.omega_mesh
+            dte = gs0.dte_scale
+        span = abs(lam_to - lam_from)
+        copt = default_options(lam_from, lam_to, tol=max(hb_options.tol, 1e-10),
+                               max_points=args.max_points,
+                               **({"ds": min(args.step, args.max_step or span)}
+                                  if args.step else {}),
+                               **({"ds_max": max(args.max_step, args.step or 0)}
+                                  if args.max_step else {}))
+        rows: list[dict] = []
+        stability = not args.no_stability
+        try:
+            if param == "omega":
+                branch = frequency_response(sysm, lam_from, lam_to, basis,
+                                            hb_options=hb_options, options=copt,
+                                            stability=stability)
+            else:
+                def build(v, pair=pair, linear=linear):
+                    return _build_system(problem, pair, None, linear, param, v).system
+
+                branch = parameter_response(build, param, W, lam_from, lam_to, basis,
+                                            hb_options=hb_options, options=copt,
+                                            stability=stability)
+        except ConvergenceError as exc:
+            raise ConvergenceError(f"continuation could not start ({exc})",
+                                   residual=exc.residual, iterations=exc.iterations,
+                                   where=f"{param} = {args.start:.6g}") from None
+        except ArithmeticError as exc:
+            raise NumericalError(f"continuation failed: {type(exc).__name__}: {exc}") from exc
+        t_total += time.perf_counter() - start
+        for p in branch.points:
+            omega = omega_of(p.lam) if param == "omega" else args.omega
+            row = {param: p.lam} if param != "omega" else {}
+            row.update(label)
+            row.update(solution_row(p.solution, omega=omega,
+                                    omega_mesh=mesh(omega) if mesh else None,
+                                    dte_scale=dte, stability=p.stability, branch=index))
+            rows.append(row)
+        special = []
+        for s in branch.special_points:
+            d = s.as_dict()
+            d["omega"] = omega_of(s.lam) if param == "omega" else args.omega
+            if param != "omega":
+                d[param] = s.lam
+            d.pop("lam")
+            if mesh:
+                d["omega_mesh"] = mesh(d["omega"])
+            d.update(label)
+            d["branch"] = index
+            special.append(d)
+        jumps = []
+        for j in branch.jumps():
+            at = omega_of(j["lam"]) if param == "omega" else j["lam"]
+            jumps.append({"kind": j["kind"], "at": at, "parameter": param,
+                          "amplitude": j["amplitude_before"], "located": j["located"],
+                          "branch": index, **label})
+        curves.append({"key": key, "rows": rows, "special": special, "jumps": jumps,
+                       "stop_reason": f"curve {index}: {branch.stop_reason}",
+                       "seconds": time.perf_counter() - start,
+                       "n": len(rows), "label": label})
+        # finished curves survive an interruption: the next run skips them
+        out.write_json(CHECKPOINT, {"curves": curves})
+    rows = [r for c in curves for r in c["rows"]]
+    return {"rows": rows, "special": [s for c in curves for s in c["special"]],
+            "jumps": [j for c in curves for j in c["jumps"]],
+            "stop_reasons": [c["stop_reason"] for c in curves],
+            "curves": curves, "seconds": sum(c["seconds"] for c in curves)}
+
+
+def _read_checkpoint(path) -> dict | None:
+    """The finished curves of an interrupted run (``None`` if absent or unreadable)."""
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and isinstance(data.get("curves"), list) else None
+
+
+def _columns(rows: list[dict], lead: list[str]) -> dict[str, list]:
+    from geardyn.analysis.measures import FRC_COLUMNS
+
+    names = list(dict.fromkeys(lead + list(FRC_COLUMNS)))
+    for r in rows:
+        for k in r:
+            if k not in names:
+                names.append(k)
+    return {n: [r.get(n) for r in rows] for n in names}
+
+
+def _write(problem, args, out, result, family_name) -> None:
+    from geardyn.io.store import command_line, nc_attrs
+    from geardyn.plots import frc_figure
+
+    lead = ([args.param] if args.param != "omega" else []) + (
+        [family_name] if family_name else []) + (["curve"] if args.compare_linear else [])
+    cols = _columns(result["rows"], lead)
+    out.write_csv("frc.csv", cols)
+    meta = {"command_line": command_line(args.argv), "parameters": problem.parameters(),
+            "solver": problem.solver_settings(), "param": args.param,
+            "stop_reasons": result["stop_reasons"]}
+    out.write_json("points.json", {"special_points": result["special"],
+                                   "jumps": result["jumps"],
+                                   "stop_reasons": result["stop_reasons"], **meta})
+    out.write_text("config.toml", problem.to_toml())
+    out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(meta)))
+    x = args.param
+    curves = []
+    labels = []
+    for c in result["curves"]:
+        rows = c["rows"]
+        curves.append({x: [r[x] for r in rows], "amplitude": [r["amplitude"] for r in rows],
+                       "stable": [True if r["stable"] is None else r["stable"] for r in rows],
+                       "impact": [r["impact"] for r in rows]})
+        labels.append(", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{v}"
+                                for k, v in c["label"].items()) or None)
+    if x == "omega":
+        xlabel = ("omega = w1/w0 (dimensionless rotational frequency)" if problem.is_gear_pair
+                  else "W (dimensionless base frequency)")
+    else:
+        from geardyn.model.params import PARAMETERS
+
+        xlabel = f"{x} [{PARAMETERS[x][0]}] at omega = {args.omega:g}"
+    ylabel = ("amplitude of q = x1 - x2, (q_max - q_min)/2 (dimensionless)"
+              if problem.is_gear_pair else "amplitude of q1, (q_max - q_min)/2 (dimensionless)")
+    special = [{**s, x: s.get(x, s["omega"])} for s in result["special"]]
+    title = _title(problem, args)
+    fig = frc_figure(curves, x=x, xlabel=xlabel, ylabel=ylabel, special=special,
+                     labels=labels if any(labels) else None, title=title)
+    out.write_figure("frc.png", fig)
+
+
+def _title(problem, args) -> str:
+    if problem.pair is not None:
+        p = problem.pair
+        return (f"{'preset ' + problem.preset if problem.preset else 'gear pair'}: c0 = {p.c0:g}, "
+                f"e0 = {p.e0:g}, f0 = {p.f0:g}, b/bc = {p.b / p.bc:g}, "
+                f"{problem.n_harmonics} harmonics")
+    return f"generic system, {problem.n_harmonics} harmonics"
+
+
+def _dataset(cols: dict[str, list], attrs: dict):
+    import numpy as np
+    import xarray as xr
+
+    n = len(next(iter(cols.values()))) if cols else 0
+    data = {}
+    for k, v in cols.items():
+        if all(isinstance(a, str) or a is None for a in v) and any(isinstance(a, str) for a in v):
+            data[k] = ("point", np.array(["" if a is None else a for a in v], dtype=str))
+        else:
+            data[k] = ("point", np.array([np.nan if a is None else float(a) for a in v]))
+    return xr.Dataset(data, coords={"point": np.arange(n)}, attrs=attrs)
