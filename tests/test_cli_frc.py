@@ -129,3 +129,23 @@ def test_frc_resume_skips_finished_curves(tmp_path, capsys):
     again = read_csv(out / "frc.csv")
     assert float(again[0]["amplitude"]) == 12345.0
     assert len(again) == len(first.strip().splitlines()) - 1
+
+
+def test_frc_period_doubling_switches_to_period_two(tmp_path):
+    cfg = tmp_path / "pre.toml"
+    cfg.write_text(HARDENING.replace("stiffness = [[1.0]]", "stiffness = [[0.0]]")
+                   .replace("harmonic = 1\ncos = 0.3",
+                            "harmonic = 0\ncos = 0.2\n[[system.forcing]]\ndof = 1\n"
+                            "harmonic = 1\ncos = 0.2"))
+    out = tmp_path / "pd"
+    code = main(["frc", "--config", str(cfg), "--from", "0.45", "--to", "0.7",
+                 "--harmonics", "16", "--period-doubling", "--out", str(out)])
+    assert code == 0
+    rows = read_csv(out / "frc.csv")
+    periods = {r["period"] for r in rows}
+    assert periods == {"1", "2"}
+    pd_rows = [r for r in rows if r["period"] == "2"]
+    assert {r["branch"] for r in pd_rows} == {"0.1"}
+    points = json.loads((out / "points.json").read_text())
+    assert any(s["kind"] == "period_doubling" and s["period"] == 1
+               for s in points["special_points"])

@@ -72,6 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="initial arclength step (dimensionless; default range/100)")
     parser.add_argument("--max-step", metavar="DS", type=common.positive_float,
                         help="largest arclength step (dimensionless; default range/60)")
+    parser.add_argument("--period-doubling", action="store_true",
+                        help="at every located period-doubling point, switch to the period-2 "
+                        "branch (base frequency W/2) and continue it (rows with period = 2)")
     parser.add_argument("--no-stability", action="store_true",
                         help="skip the Floquet multipliers (faster; stable column empty)")
     common.add_problem_options(parser)
@@ -130,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     identity = {"param": param, "from": args.start, "to": args.stop, "omega": args.omega,
                 "family": list(args.family) if args.family else None,
                 "compare_linear": args.compare_linear, "max_points": args.max_points,
+                "period_doubling": args.period_doubling,
                 "step": args.step, "max_step": args.max_step,
                 "stability": not args.no_stability, "preset": problem.preset,
                 "problem": problem.document}
@@ -224,34 +228,41 @@ def _compute(problem, args, specs, out) -> dict:
         except ArithmeticError as exc:
             raise NumericalError(f"continuation failed: {type(exc).__name__}: {exc}") from exc
         t_total += time.perf_counter() - start
-        for p in branch.points:
-            omega = omega_of(p.lam) if param == "omega" else args.omega
-            row = {param: p.lam} if param != "omega" else {}
-            row.update(label)
-            row.update(solution_row(p.solution, omega=omega,
-                                    omega_mesh=mesh(omega) if mesh else None,
-                                    dte_scale=dte, stability=p.stability, branch=index))
-            rows.append(row)
-        special = []
-        for s in branch.special_points:
-            d = s.as_dict()
-            d["omega"] = omega_of(s.lam) if param == "omega" else args.omega
-            if param != "omega":
-                d[param] = s.lam
-            d.pop("lam")
-            if mesh:
-                d["omega_mesh"] = mesh(d["omega"])
-            d.update(label)
-            d["branch"] = index
-            special.append(d)
-        jumps = []
-        for j in branch.jumps():
-            at = omega_of(j["lam"]) if param == "omega" else j["lam"]
-            jumps.append({"kind": j["kind"], "at": at, "parameter": param,
-                          "amplitude": j["amplitude_before"], "located": j["located"],
-                          "branch": index, **label})
+        branches = [(branch, index, 1)]
+        if args.period_doubling and param == "omega":
+            branches += _period_doubled(branch, copt, hb_options, stability, index)
+        special, jumps = [], []
+        for br, branch_id, period in branches:
+            for p in br.points:
+                omega = omega_of(p.lam) if param == "omega" else args.omega
+                row = {param: p.lam} if param != "omega" else {}
+                row.update(label)
+                row.update(solution_row(p.solution, omega=omega,
+                                        omega_mesh=mesh(omega) if mesh else None,
+                                        dte_scale=dte, stability=p.stability,
+                                        branch=branch_id))
+                row["period"] = period
+                rows.append(row)
+            for sp in br.special_points:
+                d = sp.as_dict()
+                d["omega"] = omega_of(sp.lam) if param == "omega" else args.omega
+                if param != "omega":
+                    d[param] = sp.lam
+                d.pop("lam")
+                if mesh:
+                    d["omega_mesh"] = mesh(d["omega"])
+                d.update(label)
+                d["branch"] = branch_id
+                d["period"] = period
+                special.append(d)
+            for j in br.jumps():
+                at = omega_of(j["lam"]) if param == "omega" else j["lam"]
+                jumps.append({"kind": j["kind"], "at": at, "parameter": param,
+                              "amplitude": j["amplitude_before"], "located": j["located"],
+                              "branch": branch_id, "period": period, **label})
         curves.append({"key": key, "rows": rows, "special": special, "jumps": jumps,
-                       "stop_reason": f"curve {index}: {branch.stop_reason}",
+                       "stop_reason": "; ".join(f"branch {b_id}: {br.stop_reason}"
+                                                for br, b_id, _ in branches),
                        "seconds": time.perf_counter() - start,
                        "n": len(rows), "label": label})
         # finished curves survive an interruption: the next run skips them
@@ -261,6 +272,29 @@ def _compute(problem, args, specs, out) -> dict:
             "jumps": [j for c in curves for j in c["jumps"]],
             "stop_reasons": [c["stop_reason"] for c in curves],
             "curves": curves, "seconds": sum(c["seconds"] for c in curves)}
+
+
+def _period_doubled(branch, copt, hb_options, stability, index) -> list:
+    """Period-2 branches born at the located period-doubling points of ``branch``."""
+    from geardyn.continuation.switching import period_doubled_branch
+    from geardyn.errors import NumericalError
+
+    out = []
+    ends: list[float] = []
+    pds = [s for s in branch.special_points if s.kind == "period_doubling" and s.located]
+    for sp in pds:
+        # the end of a traced branch is detected to within a step, not located
+        if any(abs(sp.lam - e) <= copt.ds_max for e in ends):
+            continue  # the other end of a period-2 branch already traced
+        try:
+            b2 = period_doubled_branch(sp.solution, copt, hb_options=hb_options,
+                                       stability=stability)
+        except NumericalError as exc:
+            print(f"  period doubling at W = {sp.lam:.6g}: {exc}")
+            continue
+        ends.append(b2.points[-1].lam)
+        out.append((b2, f"{index}.{len(out) + 1}", 2))
+    return out
 
 
 def _read_checkpoint(path) -> dict | None:
@@ -308,7 +342,8 @@ def _write(problem, args, out, result, family_name) -> None:
         rows = c["rows"]
         curves.append({x: [r[x] for r in rows], "amplitude": [r["amplitude"] for r in rows],
                        "stable": [True if r["stable"] is None else r["stable"] for r in rows],
-                       "impact": [r["impact"] for r in rows]})
+                       "impact": [r["impact"] for r in rows],
+                       "branch": [str(r["branch"]) for r in rows]})
         labels.append(", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{v}"
                                 for k, v in c["label"].items()) or None)
     if x == "omega":

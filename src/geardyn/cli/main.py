@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import traceback
 import warnings
@@ -116,6 +117,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(EXIT_NUMERICAL, "numerical failure", str(exc), debug)
         except KeyboardInterrupt:
             return _fail(EXIT_INTERRUPTED, "error", "interrupted", debug)
+        except BrokenPipeError:
+            # stdout closed by the reader (e.g. piped into head): results are on disk already
+            try:
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the final flush
+            except OSError:
+                pass
+            return EXIT_OK
         except Exception as exc:
             hint = "" if debug else " (run with --debug for the traceback)"
             return _fail(EXIT_INTERNAL, "internal error",

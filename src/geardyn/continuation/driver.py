@@ -88,6 +88,7 @@ class SpecialPoint:
     amplitude: float
     multipliers: list = field(default_factory=list)
     detail: str = ""
+    solution: PeriodicSolution | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         mult = [[float(np.real(m)), float(np.imag(m))] for m in self.multipliers]

@@ -109,7 +109,7 @@ def _record(cont: Continuation, kind: str, p: BranchPoint, q: BranchPoint,
     return SpecialPoint(kind=kind, lam=float(lam), omega=float(cont.problem.omega(lam)),
                         located=bool(ok), index=q.index if q.index else len(cont.points),
                         amplitude=float(src.solution.amplitude()), multipliers=mult,
-                        detail=detail)
+                        detail=detail, solution=src.solution)
 
 
 def detect(cont: Continuation, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:

@@ -115,7 +115,9 @@ def frc_figure(
         for i in range(1, xs.size + 1):
             if i == xs.size or stable[i] != stable[start] or impact[i] != impact[start] \
                     or branch[i] != branch[start]:
-                seg = slice(start, min(i + 1, xs.size))
+                # a run joins the next one (no gap in the curve) unless a new branch starts
+                joined = i < xs.size and branch[i] == branch[start]
+                seg = slice(start, i + 1 if joined else i)
                 color, rlabel = REGIME_STYLE.get(impact[start], ("black", impact[start]))
                 key = (impact[start], bool(stable[start]))
                 lab = None
