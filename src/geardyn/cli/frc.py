@@ -321,31 +321,12 @@ def _columns(rows: list[dict], lead: list[str]) -> dict[str, list]:
 
 def _write(problem, args, out, result, family_name) -> None:
     from geardyn.io.store import command_line, nc_attrs
-    from geardyn.plots import frc_figure
 
     lead = ([args.param] if args.param != "omega" else []) + (
         [family_name] if family_name else []) + (["curve"] if args.compare_linear else [])
     cols = _columns(result["rows"], lead)
     out.write_csv("frc.csv", cols)
-    meta = {"command_line": command_line(args.argv), "parameters": problem.parameters(),
-            "solver": problem.solver_settings(), "param": args.param,
-            "stop_reasons": result["stop_reasons"]}
-    out.write_json("points.json", {"special_points": result["special"],
-                                   "jumps": result["jumps"],
-                                   "stop_reasons": result["stop_reasons"], **meta})
-    out.write_text("config.toml", problem.to_toml())
-    out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(meta)))
     x = args.param
-    curves = []
-    labels = []
-    for c in result["curves"]:
-        rows = c["rows"]
-        curves.append({x: [r[x] for r in rows], "amplitude": [r["amplitude"] for r in rows],
-                       "stable": [True if r["stable"] is None else r["stable"] for r in rows],
-                       "impact": [r["impact"] for r in rows],
-                       "branch": [str(r["branch"]) for r in rows]})
-        labels.append(", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{v}"
-                                for k, v in c["label"].items()) or None)
     if x == "omega":
         xlabel = ("omega = w1/w0 (dimensionless rotational frequency)" if problem.is_gear_pair
                   else "W (dimensionless base frequency)")
@@ -355,11 +336,64 @@ def _write(problem, args, out, result, family_name) -> None:
         xlabel = f"{x} [{PARAMETERS[x][0]}] at omega = {args.omega:g}"
     ylabel = ("amplitude of q = x1 - x2, (q_max - q_min)/2 (dimensionless)"
               if problem.is_gear_pair else "amplitude of q1, (q_max - q_min)/2 (dimensionless)")
-    special = [{**s, x: s.get(x, s["omega"])} for s in result["special"]]
-    title = _title(problem, args)
-    fig = frc_figure(curves, x=x, xlabel=xlabel, ylabel=ylabel, special=special,
-                     labels=labels if any(labels) else None, title=title)
-    out.write_figure("frc.png", fig)
+    plot = {"x": x, "xlabel": xlabel, "ylabel": ylabel, "title": _title(problem, args),
+            "group_by": [c for c in lead if c != x]}
+    meta = {"command_line": command_line(args.argv), "parameters": problem.parameters(),
+            "solver": problem.solver_settings(), "param": args.param,
+            "stop_reasons": result["stop_reasons"]}
+    points = {"special_points": result["special"], "jumps": result["jumps"],
+              "stop_reasons": result["stop_reasons"], "plot": plot, **meta}
+    out.write_json("points.json", points)
+    out.write_text("config.toml", problem.to_toml())
+    out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(meta)))
+    out.write_figure("frc.png", figure(cols, points))
+
+
+def figure(cols: dict[str, list], points: dict):
+    """``frc.png`` from the ``frc.csv`` columns and ``points.json`` alone (also for
+    ``geardyn plot``)."""
+    from geardyn.plots import frc_figure
+
+    plot = points["plot"]
+    x = plot["x"]
+    keys = list(zip(*(cols[g] for g in plot["group_by"]), strict=True)) if plot["group_by"] \
+        else [()] * len(cols[x])
+    groups: dict[tuple, list[int]] = {}
+    for i, k in enumerate(keys):
+        groups.setdefault(tuple(str(v) for v in k), []).append(i)
+
+    def flag(v):
+        return True if v in (None, "") else bool(int(float(v))) if not isinstance(v, bool) else v
+
+    curves, labels = [], []
+    for k, idx in groups.items():
+        curves.append({x: [float(cols[x][i]) for i in idx],
+                       "amplitude": [float(cols["amplitude"][i]) for i in idx],
+                       "stable": [flag(cols["stable"][i]) for i in idx],
+                       "impact": [str(cols["impact"][i]) for i in idx],
+                       "branch": [str(cols["branch"][i]) for i in idx]})
+        labels.append(", ".join(f"{g} = {v}" for g, v in zip(plot["group_by"], k,
+                                                               strict=True)) or None)
+    special = [{**sp, x: sp.get(x, sp["omega"])} for sp in points["special_points"]]
+    return frc_figure(curves, x=x, xlabel=plot["xlabel"], ylabel=plot["ylabel"],
+                      special=special, labels=labels if any(labels) else None,
+                      title=plot["title"])
+
+
+def replot(directory) -> list:
+    """Redraw ``frc.png`` in ``directory`` from its ``frc.csv`` and ``points.json``."""
+    import csv
+    import json
+    from pathlib import Path
+
+    from geardyn.io.store import write_figure
+
+    d = Path(directory)
+    with open(d / "frc.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = {k: [r[k] for r in rows] for k in (rows[0].keys() if rows else [])}
+    points = json.loads((d / "points.json").read_text())
+    return [write_figure(d / "frc.png", figure(cols, points))]
 
 
 def _title(problem, args) -> str:

@@ -41,6 +41,7 @@ COMMANDS: tuple[str, ...] = (
     "geardyn.cli.check",
     "geardyn.cli.solve",
     "geardyn.cli.frc",
+    "geardyn.cli.plot",
 )
 
 EXIT_OK = 0

@@ -109,3 +109,36 @@ def run(args: argparse.Namespace) -> int:
               f"period, {item['name']} amplitude {item['q_amplitude']:.4g}{dte}")
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
+
+
+
+def replot(directory) -> list:
+    """Redraw ``waveform.png`` from the folder's ``config.toml``, ``solution.json`` (the
+    coefficients) and ``waveform.csv``: the same figure as the run drew, nothing re-solved."""
+    import csv
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from geardyn.harmonic.basis import HarmonicBasis
+    from geardyn.harmonic.solution import PeriodicSolution
+    from geardyn.io.config import resolve
+    from geardyn.io.results import waveform_figure
+    from geardyn.io.store import write_figure
+
+    d = Path(directory)
+    record = json.loads((d / "solution.json").read_text())
+    problem = dataclasses.replace(resolve(config=str(d / "config.toml")),
+                                  preset=record.get("parameters", {}).get("preset"))
+    coefficients = np.array([record["coefficients"][name] for name in problem.system.labels])
+    sol = PeriodicSolution(problem.system, float(record["omega_base"]),
+                           HarmonicBasis(int(record["n_harmonics"]), int(record["subharmonic"])),
+                           coefficients, bool(record["converged"]), int(record["iterations"]),
+                           float(record["residual"]), str(record["method"]))
+    with open(d / "waveform.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    fig = waveform_figure(problem, sol, float(record["omega"]), columns)
+    return [write_figure(d / "waveform.png", fig)]
