@@ -84,7 +84,8 @@ def add_problem_options(parser: argparse.ArgumentParser) -> None:
     """``--preset``, ``--config``, ``--set``; solver options ``--harmonics``, ``--method``."""
     g = parser.add_argument_group("problem (precedence: --set over --config over --preset)")
     g.add_argument("--preset", metavar="NAME",
-                   help="gear parameter set to start from (table1: seed Table 1, SI units)")
+                   help="gear parameter set to start from (table1: seed Table 1 as printed; paper: "
+                   "Table 1 with b = 2e-5 m, ct1 = ct2 = 20 N m s/rad, e0 = 0.3, f0 = 0; SI units)")
     g.add_argument("--config", metavar="FILE.toml",
                    help="TOML config: preset/[gear] (SI units) or a generic dimensionless "
                    "[system], and [solver]")

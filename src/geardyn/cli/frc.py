@@ -399,9 +399,11 @@ def replot(directory) -> list:
 def _title(problem, args) -> str:
     if problem.pair is not None:
         p = problem.pair
-        return (f"{'preset ' + problem.preset if problem.preset else 'gear pair'}: c0 = {p.c0:g}, "
-                f"e0 = {p.e0:g}, f0 = {p.f0:g}, b/bc = {p.b / p.bc:g}, "
-                f"{problem.n_harmonics} harmonics")
+        varied = {args.family[0] if args.family else None, args.param}
+        shown = ", ".join(f"{k} = {getattr(p, k):g}" for k in ("c0", "e0", "f0")
+                          if k not in varied)
+        return (f"{'preset ' + problem.preset if problem.preset else 'gear pair'}: {shown}, "
+                f"b/bc = {p.b / p.bc:g}, {problem.n_harmonics} harmonics")
     return f"generic system, {problem.n_harmonics} harmonics"
 
 

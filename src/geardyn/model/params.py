@@ -277,11 +277,19 @@ def _check(name: str, value: Any) -> float | int:
 PRESETS: dict[str, dict[str, float | int]] = {
     # seed Table 1 exactly as printed, with the defaults of GearPair for what it leaves open
     "table1": {},
+    # Table 1 with the choices under which the seed's qualitative phenomena appear
+    # (docs/reproduction.md): a half backlash of 2 bc puts the static state inside the gap
+    # (the shaft springs carry the mean torques), so contact stiffens the response (hardening,
+    # jumps, no contact -> single-sided -> double-sided impacts); shaft damping 25x smaller
+    # than printed, so that the mesh damping scaled by c0 matters; e0 = 0.3 and no torque
+    # fluctuation (the mesh frequency is the base).
+    "paper": {"b": 2.0e-5, "ct1": 20.0, "ct2": 20.0, "e0": 0.3, "f0": 0.0},
 }
 
 
 def preset(name: str) -> GearPair:
-    """A named parameter set (``table1``: seed Table 1 as printed)."""
+    """A named parameter set (``table1``: seed Table 1 as printed; ``paper``: Table 1 with
+    ``b = 2e-5 m``, ``ct1 = ct2 = 20 N m s/rad``, ``e0 = 0.3``, ``f0 = 0``)."""
     if name not in PRESETS:
         raise ConfigError(f"preset: must be one of {', '.join(PRESETS)} (got {name!r})")
     return GearPair(**PRESETS[name])
