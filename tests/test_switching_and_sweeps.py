@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import geardyn as g
+from geardyn.analysis.frequency_sweep import frequency_sweep
 from geardyn.continuation.frc import default_options, frequency_response
 from geardyn.continuation.switching import odd_fraction, period_doubled_branch
 from geardyn.integrate import simulate
@@ -68,19 +69,6 @@ def test_period_two_branch_matches_time_integration(pd_branches):
     assert abs(P[-1] - P[-2]) == pytest.approx(abs(hb[0] - hb[1]), abs=2e-4)
 
 
-def sweep(system, omegas, periods=150, keep=10):
-    """Quasi-static sweep by time integration, the state carried from one frequency to
-    the next; returns the amplitude (half peak-to-peak of x) settled at each frequency."""
-    x, v = None, None
-    amps = []
-    for W in omegas:
-        r = simulate(system, W, periods, method="newmark", x0=x, v0=v, record="all",
-                     transient_periods=periods - keep)
-        amps.append(0.5 * (r.x[0].max() - r.x[0].min()))
-        x, v = r.final_state
-    return np.array(amps)
-
-
 def test_jumps_of_time_integration_sweeps_occur_at_the_predicted_folds():
     s = hardening()
     br = frequency_response(s, 0.8, 1.6, 15)
@@ -88,8 +76,8 @@ def test_jumps_of_time_integration_sweeps_occur_at_the_predicted_folds():
     assert len(folds) == 2
     lower, upper = folds
     omegas = np.linspace(0.9, 1.4, 101)  # resolution 0.005
-    up = sweep(s, omegas)
-    down = sweep(s, omegas[::-1])[::-1]
+    up = frequency_sweep(s, omegas).amplitude
+    down = frequency_sweep(s, omegas[::-1]).amplitude[::-1]
     d_up = np.diff(up)
     d_down = np.diff(down)
     jump_up_sweep = omegas[int(np.argmin(d_up))]  # the big drop of the up-sweep
