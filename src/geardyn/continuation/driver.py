@@ -118,21 +118,42 @@ class Continuation:
         self.points: list[BranchPoint] = []
         self.special_points: list[SpecialPoint] = []
         self.stop_reason = "not started"
+        self.last_residual = float("nan")
 
     # -- linear algebra of the augmented system -----------------------------------------------
     def _dot(self, y1: np.ndarray, y2: np.ndarray) -> float:
         return float(self.wA * (y1[:-1] @ y2[:-1]) + y1[-1] * y2[-1])
 
-    def _tangent(self, JA: np.ndarray, Jl: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
-        n = JA.shape[0]
-        Z = np.empty((n + 1, n + 1))
-        Z[:n, :n] = JA
-        Z[:n, n] = Jl
-        Z[n, :n] = self.wA * t_prev[:-1]
-        Z[n, n] = t_prev[-1]
+    def _linearize(self, A: np.ndarray, lam: float) -> tuple:
+        """``(R, dR/dA, dR/dlam)``; ``dR/dA`` is a dense array or, where the problem offers
+        ``linearize``, possibly a structured Jacobian with ``solve`` and ``solve_bordered``."""
+        lin = getattr(self.problem, "linearize", None)
+        return lin(A, lam) if lin is not None else self.problem.evaluate(A, lam)
+
+    def _bordered(self, JA, Jl: np.ndarray, row: np.ndarray, corner: float,
+                  rhs: np.ndarray) -> np.ndarray:
+        """Solve ``[[JA, Jl], [row, corner]] y = rhs`` (the pseudo-arclength system)."""
+        if not isinstance(JA, np.ndarray):
+            return JA.solve_bordered(Jl, row, corner, rhs)
+        from geardyn.harmonic import _kernels as kn
+
+        args = [np.ascontiguousarray(a, dtype=float) for a in (JA, Jl, row)]
+        try:
+            return kn.bordered_solve(*args, float(corner), np.ascontiguousarray(rhs, dtype=float))
+        except np.linalg.LinAlgError:
+            n = JA.shape[0]
+            Z = np.empty((n + 1, n + 1))
+            Z[:n, :n] = JA
+            Z[:n, n] = Jl
+            Z[n, :n] = row
+            Z[n, n] = corner
+            return np.linalg.lstsq(Z, rhs, rcond=None)[0]
+
+    def _tangent(self, JA, Jl: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
+        n = Jl.shape[0]
         rhs = np.zeros(n + 1)
         rhs[n] = 1.0
-        t = _solve(Z, rhs)
+        t = self._bordered(JA, Jl, self.wA * t_prev[:-1], t_prev[-1], rhs)
         t /= np.sqrt(self._dot(t, t))
         if self._dot(t, t_prev) < 0:
             t = -t
@@ -140,15 +161,20 @@ class Continuation:
 
     def correct(self, y_pred: np.ndarray, t: np.ndarray, fixed_lam: bool = False
                 ) -> tuple[np.ndarray, int, bool, tuple]:
-        """Newton on ``[R(A, lam); <t, y - y_pred>] = 0`` (or ``lam`` fixed)."""
+        """Newton on ``[R(A, lam); <t, y - y_pred>] = 0`` (or ``lam`` fixed).
+
+        Returns ``y``, the iterations, success and ``(R, dR/dA, dR/dlam)`` at ``y``;
+        ``last_residual`` keeps the relative residual of that last evaluation.
+        """
         y = y_pred.copy()
-        n = y.size - 1
         tol = self.options.tol
         last = None
+        row = self.wA * t[:-1]
         for it in range(self.options.max_corrector + 1):
-            R, JA, Jl = self.problem.evaluate(y[:-1], y[-1])
+            R, JA, Jl = self._linearize(y[:-1], y[-1])
             scale = self.problem.scale(y[:-1], y[-1])
             norm = float(np.max(np.abs(R)) / scale)
+            self.last_residual = norm
             if not np.isfinite(norm):
                 return y, it, False, (R, JA, Jl)
             if norm <= tol:
@@ -157,25 +183,23 @@ class Continuation:
                 break
             last = norm if last is None else min(last, norm)
             if fixed_lam:
-                dA = _solve(JA, -R)
+                dA = JA.solve(-R) if not isinstance(JA, np.ndarray) else _solve(JA, -R)
                 y[:-1] += dA
                 continue
-            Z = np.empty((n + 1, n + 1))
-            Z[:n, :n] = JA
-            Z[:n, n] = Jl
-            Z[n, :n] = self.wA * t[:-1]
-            Z[n, n] = t[-1]
             rhs = np.concatenate([-R, [-self._dot(t, y - y_pred)]])
-            y = y + _solve(Z, rhs)
+            y = y + self._bordered(JA, Jl, row, t[-1], rhs)
         return y, self.options.max_corrector, False, (R, JA, Jl)
 
     # -- points -----------------------------------------------------------------------------
-    def _make_point(self, y: np.ndarray, t: np.ndarray, iterations: int, ds: float
-                    ) -> BranchPoint:
-        R, _, _ = self.problem.evaluate(y[:-1], y[-1])
-        res = float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1]))
+    def _make_point(self, y: np.ndarray, t: np.ndarray, iterations: int, ds: float,
+                    residual: float | None = None) -> BranchPoint:
+        """The branch point at the converged ``y``; ``residual`` is the corrector's last
+        relative residual at ``y`` (re-evaluated when not given)."""
+        if residual is None:
+            R, _, _ = self.problem.evaluate(y[:-1], y[-1])
+            residual = float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1]))
         sol = self.problem.solution(y[:-1], y[-1], converged=True, iterations=iterations,
-                                    residual=res)
+                                    residual=residual)
         stab = self.stability(sol) if self.stability is not None else None
         return BranchPoint(len(self.points), float(y[-1]), y[:-1].copy(), t.copy(),
                            iterations, ds, sol, stab)
@@ -187,8 +211,9 @@ class Continuation:
         y, it, ok, (R, JA, Jl) = self.correct(y_pred, p.tangent)
         if not ok:
             return None, it
+        res = self.last_residual
         t = self._tangent(JA, Jl, p.tangent)
-        return self._make_point(y, t, it, ds), it
+        return self._make_point(y, t, it, ds, res), it
 
     def start(self) -> BranchPoint:
         """Solve at fixed ``lam0`` from ``A0`` and build the initial tangent."""
@@ -199,12 +224,13 @@ class Continuation:
                 "continuation could not converge at its start point",
                 residual=float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1])),
                 iterations=it, where=f"lam={self.lam0:.6g}")
+        res = self.last_residual
         guess = np.zeros_like(y)
         guess[-1] = float(self.options.direction)
         t = self._tangent(JA, Jl, guess)
         if t[-1] * self.options.direction < 0:
             t = -t
-        return self._make_point(y, t, it, 0.0)
+        return self._make_point(y, t, it, 0.0, res)
 
     def __iter__(self) -> Iterator[BranchPoint]:
         from geardyn.continuation import events
@@ -260,8 +286,9 @@ class Continuation:
                                               fixed_lam=True)
         if not ok:
             return None
+        res = self.last_residual
         t = self._tangent(JA, Jl, q.tangent)
-        return self._make_point(y, t, it, q.ds)
+        return self._make_point(y, t, it, q.ds, res)
 
     def run(self) -> list[BranchPoint]:
         """Exhaust the iterator and return the points."""

@@ -17,6 +17,26 @@ import numpy as np
 from geardyn.continuation.driver import BranchPoint, Continuation, SpecialPoint
 
 
+def _memo(name: str, fn: Callable[[BranchPoint], float]) -> Callable[[BranchPoint], float]:
+    """``fn`` evaluated once per point (consecutive pairs share their points; the value is
+    kept with the point's solution, checked against the stability object it came from)."""
+
+    def test(p: BranchPoint) -> float:
+        memo = getattr(p.solution, "_memo", None)
+        if memo is None:
+            return fn(p)
+        key = ("event-test", name)
+        hit = memo.get(key)
+        if hit is not None and hit[0] is p.stability:
+            return hit[1]
+        value = fn(p)
+        memo[key] = (p.stability, value)
+        return value
+
+    test.__doc__ = fn.__doc__
+    return test
+
+
 def _pd_test(p: BranchPoint) -> float:
     """``det(Phi + I) = prod(1 + mu)``: continuous, changes sign when a real multiplier
     crosses -1 (complex pairs contribute ``|1 + mu|^2 > 0``)."""
@@ -34,6 +54,11 @@ def _ns_test(p: BranchPoint) -> float:
     mu = np.asarray(p.stability.multipliers)
     cplx = mu[np.abs(mu.imag) > 1e-9 * np.maximum(1, np.abs(mu))]
     return float(np.max(np.abs(cplx)) - 1.0) if cplx.size else -1.0
+
+
+_pd_test = _memo("pd", _pd_test)
+_bp_test = _memo("bp", _bp_test)
+_ns_test = _memo("ns", _ns_test)
 
 
 def _fold_test(p: BranchPoint) -> float:

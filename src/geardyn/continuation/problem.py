@@ -17,6 +17,14 @@ from geardyn.harmonic.solution import PeriodicSolution
 from geardyn.model.system import System
 
 
+def use_structured(system: System, basis: HarmonicBasis) -> bool:
+    """Whether the Woodbury solve beats the dense LU (the rule of the Newton solver)."""
+    from geardyn.harmonic.newton import STRUCTURED_MIN_HARMONICS
+
+    return (basis.n_harmonics >= STRUCTURED_MIN_HARMONICS
+            and 1 <= system.n_elements < system.n_dof)
+
+
 @dataclass
 class FrequencyProblem:
     """Harmonic balance with the base frequency ``W`` as the continuation parameter."""
@@ -29,6 +37,8 @@ class FrequencyProblem:
 
     def __post_init__(self) -> None:
         self.hb = HBProblem(self.system, self.basis, self.method, self.aft_samples)
+        self._structured = use_structured(self.system, self.basis)
+        self._last: tuple | None = None  # (A, lam, contact segments) of the last evaluation
 
     @property
     def n_unknowns(self) -> int:
@@ -36,7 +46,21 @@ class FrequencyProblem:
 
     def evaluate(self, A: np.ndarray, lam: float):
         R, JA, JW, segments = self.hb.evaluate(A, lam)
+        self._remember(A, lam, segments)
         return R, JA, JW
+
+    def linearize(self, A: np.ndarray, lam: float):
+        """:meth:`evaluate` for the solver: with many harmonics ``dR/dA`` is a structured
+        (Woodbury) Jacobian with ``solve`` and ``solve_bordered`` instead of a dense array."""
+        if not self._structured:
+            return self.evaluate(A, lam)
+        R, jac, JW, segments = self.hb.evaluate_structured_full(A, lam)
+        self._remember(A, lam, segments)
+        return R, jac, JW
+
+    def _remember(self, A: np.ndarray, lam: float, segments: list) -> None:
+        if self.method == "exact":
+            self._last = (np.array(A, dtype=float), float(lam), segments)
 
     def scale(self, A: np.ndarray, lam: float) -> float:
         return self.hb.scale(A, lam)
@@ -45,8 +69,15 @@ class FrequencyProblem:
         return lam
 
     def solution(self, A: np.ndarray, lam: float, **diag) -> PeriodicSolution:
-        return PeriodicSolution(self.system, float(lam), self.basis, self.hb.split(A).copy(),
-                                method=self.method, **diag)
+        sol = PeriodicSolution(self.system, float(lam), self.basis, self.hb.split(A).copy(),
+                               method=self.method, **diag)
+        last = self._last
+        if last is not None and last[1] == float(lam) and np.array_equal(last[0], A):
+            # the contact segments of the evaluation at exactly this point: the same
+            # computation the solution would repeat (same u, same root grid)
+            for i, seg in enumerate(last[2]):
+                sol._memo[("segments", i)] = seg
+        return sol
 
 
 @dataclass

@@ -68,8 +68,9 @@ def period_doubled_branch(
         y, it, ok, (R, JA, JW) = cont.correct(y0 + ds * t, t)
         if not ok:
             continue
+        res = cont.last_residual
         tangent = cont._tangent(JA, JW, t)
-        first = cont._make_point(y, tangent, it, ds)
+        first = cont._make_point(y, tangent, it, ds, res)
         if odd_fraction(first.solution) < 1e-6:
             continue  # fell back onto the period-1 branch
         cont.A0, cont.lam0 = first.A, first.lam

@@ -53,102 +53,55 @@ def eval_onesided(c: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarr
     return np.real(powers @ (c * w))
 
 
+def _grid(c: np.ndarray, n_grid: int) -> np.ndarray:
+    """Samples of the signal ``c`` (one-sided complex) at ``t_j = 2 pi j / n_grid``."""
+    from geardyn.harmonic import _kernels as kn
+
+    return np.fft.irfft(kn.spectrum(np.array(c, dtype=complex), n_grid), n_grid)
+
+
 def crossings(c: np.ndarray, level: float, n_grid: int) -> np.ndarray:
     """Sorted phases in ``[0, 2 pi)`` where the signal ``c`` crosses ``level``.
 
     Sign changes on an ``n_grid`` grid bracket the roots; each is polished by Newton steps
     kept inside its bracket (bisection when a step leaves it). Tangencies that do not
-    change sign are not switching instants of the dead zone and are skipped.
+    change sign are not switching instants of the dead zone and are skipped. (A root error
+    ``dt`` perturbs the force coefficients by ``O(dt^2)`` only: ``g`` is continuous and
+    vanishes at the switch.) Compiled: :func:`geardyn.harmonic._kernels.crossings`.
     """
-    spec = np.zeros(n_grid // 2 + 1, dtype=complex)
-    spec[: c.size] = c * n_grid
-    spec[0] -= level * n_grid
-    d = np.fft.irfft(spec, n_grid)
-    pos = d > 0.0
-    idx = np.nonzero(pos != np.roll(pos, -1))[0]
-    if idx.size == 0:
-        return idx.astype(float)
-    h = TWO_PI / n_grid
-    lo = idx * h
-    hi = lo + h
-    flo = d[idx]
-    fhi = d[(idx + 1) % n_grid]
-    t = lo + h * flo / (flo - fhi)  # linear interpolation start
-    # |f| below this is round-off in evaluating the signal: the root is found
-    tiny = 64.0 * np.finfo(float).eps * (np.sum(2.0 * np.abs(c)) + abs(level))
-    active = np.ones(t.size, dtype=bool)
-    for _ in range(60):
-        ia = np.nonzero(active)[0]
-        ta = t[ia]
-        f = eval_onesided(c, ta) - level
-        df = eval_onesided(c, ta, 1)
-        left = np.sign(f) == np.sign(flo[ia])
-        lo[ia] = np.where(left, ta, lo[ia])
-        flo[ia] = np.where(left, f, flo[ia])
-        hi[ia] = np.where(left, hi[ia], ta)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tn = ta - f / df
-        bad = ~np.isfinite(tn) | (tn < lo[ia]) | (tn > hi[ia])
-        tn = np.where(bad, 0.5 * (lo[ia] + hi[ia]), tn)
-        # a root error dt perturbs the force coefficients by O(dt^2) only (g is continuous
-        # and vanishes at the switch), so 1e-13 is far below round-off in them
-        done = (np.abs(f) <= tiny) | (np.abs(tn - ta) <= 1e-13)
-        t[ia] = np.where(np.abs(f) <= tiny, ta, tn)
-        active[ia[done]] = False
-        if not np.any(active):
-            break
-    return np.sort(np.mod(t, TWO_PI))
+    from geardyn.harmonic import _kernels as kn
+
+    c = np.array(c, dtype=complex)
+    return kn.crossings(c, _grid(c, n_grid), float(level))
 
 
 def contact_segments(u: np.ndarray, half_gap: float, n_grid: int) -> ContactSegments:
     """Contact segments of an element whose ``u`` has one-sided coefficients ``u``."""
-    if half_gap == 0.0:
-        times = crossings(u, 0.0, n_grid)
-    else:
-        times = np.sort(
-            np.concatenate([crossings(u, half_gap, n_grid), crossings(u, -half_gap, n_grid)])
-        )
-    if times.size == 0:
-        starts = np.array([0.0])
-        mid = np.array([0.0])
-    else:
-        starts = times
-        ends = np.append(times[1:], times[0] + TWO_PI)
-        mid = 0.5 * (starts + ends)
-    um = eval_onesided(u, mid)
-    states = np.where(um > half_gap, 1, np.where(um < -half_gap, -1, 0)).astype(np.int8)
-    if half_gap == 0.0:
-        states[:] = np.where(um >= 0.0, 1, -1)
+    from geardyn.harmonic import _kernels as kn
+
+    u = np.array(u, dtype=complex)
+    starts, states = kn.contact_segments(u, _grid(u, n_grid), float(half_gap))
     return ContactSegments(starts=starts, states=states)
 
 
 def indicator_coefficients(seg: ContactSegments, state: int, kmax: int) -> np.ndarray:
-    """One-sided complex Fourier coefficients ``0..kmax`` of the indicator of ``state``."""
-    sel = seg.states == state
-    out = np.zeros(kmax + 1, dtype=complex)
-    if not np.any(sel):
-        return out
-    ta = seg.starts[sel]
-    tb = seg.ends[sel]
-    k = np.arange(1, kmax + 1)
-    out[0] = np.sum(tb - ta) / TWO_PI
-    ea = np.exp(-1j * np.multiply.outer(ta, k))
-    eb = np.exp(-1j * np.multiply.outer(tb, k))
-    out[1:] = np.sum(ea - eb, axis=0) / (1j * k * TWO_PI)
-    return out
+    """One-sided complex Fourier coefficients ``0..kmax`` of the indicator of ``state``:
+    ``(1/2pi) int_{ta}^{tb} e^{-ikt} dt = (e^{-ik ta} - e^{-ik tb}) / (2 pi i k)`` summed
+    over the segments."""
+    from geardyn.harmonic import _kernels as kn
+
+    return kn.indicator_coefficients(np.array(seg.starts, dtype=float),
+                                     np.array(seg.states, dtype=np.int8),
+                                     int(state), int(kmax))
 
 
 def product_onesided(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
-    """One-sided coefficients ``0..kmax`` of the product of two real signals."""
-    from scipy.signal import convolve  # lazy: keeps CLI start-up fast
+    """One-sided coefficients ``0..kmax`` of the product of two real signals (the exact
+    convolution of their two-sided coefficient sequences, only the outputs needed)."""
+    from geardyn.harmonic import _kernels as kn
 
-    na, nb = a.size - 1, b.size - 1
-    full = convolve(two_sided(a), two_sided(b))
-    centre = na + nb
-    out = np.zeros(kmax + 1, dtype=complex)
-    m = min(kmax, centre)
-    out[: m + 1] = full[centre : centre + m + 1]
-    return out
+    return kn.product(np.array(a, dtype=complex),
+                      np.array(b, dtype=complex), int(kmax))
 
 
 def dead_zone_coefficients(
@@ -164,17 +117,96 @@ def dead_zone_coefficients(
     complex coefficients ``0..N`` of the force, the two-sided coefficients ``-2N..2N`` of
     ``k g'(u)`` (for :func:`geardyn.harmonic.basis.real_product_matrix`) and the segments.
     """
+    from geardyn.harmonic import _kernels as kn
+
+    uc = np.array(to_complex(u_real))
+    kc = np.array(to_complex(k_real))
+    force, stiff, starts, states = kn.dead_zone(uc, kc, _grid(uc, n_grid), float(half_gap),
+                                                int(n_harmonics))
+    return force, two_sided(stiff), ContactSegments(starts=starts, states=states)
+
+
+#: above this many complex multiply-adds a product of coefficient sequences is done by FFT
+#: (``O(H log H)``) rather than by the direct convolution
+FFT_PRODUCT_WORK = 1 << 14
+
+
+def fft_product(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
+    """:func:`product_onesided` by FFT: both signals sampled on a grid fine enough that the
+    coefficients ``0..kmax`` of the sampled product are not aliased."""
+    na, nb = a.size - 1, b.size - 1
+    top = min(kmax, na + nb)
+    # only a_m with |m| <= top + nb (and b_m with |m| <= top + na) reach outputs 0..top
+    a = a[: min(na, top + nb) + 1]
+    b = b[: min(nb, top + na) + 1]
+    na, nb = a.size - 1, b.size - 1
+    M = 1 << int(np.ceil(np.log2(max(na + nb + top, 2 * max(na, nb)) + 2)))
+    sa = np.zeros(M // 2 + 1, dtype=complex)
+    sb = np.zeros(M // 2 + 1, dtype=complex)
+    sa[: na + 1] = a * M
+    sb[: nb + 1] = b * M
+    prod = np.fft.irfft(sa, M) * np.fft.irfft(sb, M)
+    out = np.zeros(kmax + 1, dtype=complex)
+    out[: top + 1] = np.fft.rfft(prod)[: top + 1] / M
+    return out
+
+
+def element_terms(
+    u_real: np.ndarray, kc: np.ndarray, half_gap: float, n_harmonics: int, n_grid: int
+) -> tuple[np.ndarray, np.ndarray, ContactSegments]:
+    """Real force coefficients (``N`` harmonics) of ``k g(u)``, one-sided coefficients
+    ``0..2N`` of ``k g'(u)`` and the segments, for the HB residual and Jacobian.
+
+    ``u_real`` are the real coefficients of ``u`` (float64, writable), ``kc`` the one-sided
+    complex ones of ``k``. Few harmonics: one compiled call (direct convolutions); many:
+    the products by FFT, so the force costs ``O(H log H)`` beyond the indicator terms.
+    """
+    from geardyn.harmonic import _kernels as kn
+
     N = n_harmonics
-    uc = to_complex(u_real)
-    kc = to_complex(k_real)
-    seg = contact_segments(uc, half_gap, n_grid)
-    du, dk = uc.size - 1, kc.size - 1
+    d = np.fft.irfft(kn.u_spectrum(u_real, n_grid), n_grid)
+    du = (u_real.size - 1) // 2
+    dk = kc.size - 1
+    if (N + 1) * (2 * (du + dk) + 1) <= FFT_PRODUCT_WORK:
+        fr, stiff, starts, states = kn.dead_zone_real(u_real, kc, d, half_gap, N)
+        return fr, stiff, ContactSegments(starts, states)
+    uc = kn.to_complex(u_real)
     kmax = max(N + du + dk, 2 * N + dk)
-    chi_p = indicator_coefficients(seg, 1, kmax)
-    chi_m = indicator_coefficients(seg, -1, kmax)
-    p = product_onesided(kc, uc, du + dk)  # k u
-    force = product_onesided(chi_p + chi_m, p, N)
-    if half_gap != 0.0:
-        force -= half_gap * product_onesided(chi_p - chi_m, kc, N)
-    stiff = product_onesided(chi_p + chi_m, kc, 2 * N)
-    return force, two_sided(stiff), seg
+    starts, states, chi_p, chi_m = kn.indicators(uc, d, half_gap, kmax)
+    chi = chi_p + chi_m
+    if dk == 0:  # constant stiffness: the products with k are scalings
+        k0 = kc[0]
+        force = fft_product(chi, k0 * uc, N)
+        if half_gap != 0.0:
+            force -= half_gap * (k0 * (chi_p - chi_m)[: N + 1])
+        stiff = k0 * chi[: 2 * N + 1]
+    else:
+        force = fft_product(chi, fft_product(kc, uc, du + dk), N)
+        if half_gap != 0.0:
+            force -= half_gap * fft_product(chi_p - chi_m, kc, N)
+        stiff = fft_product(chi, kc, 2 * N)
+    return kn.to_real(force, N), stiff, ContactSegments(starts, states)
+
+
+def dead_zone_real(
+    u_real: np.ndarray,
+    kc: np.ndarray,
+    half_gap: float,
+    n_harmonics: int,
+    n_grid: int,
+    want_matrix: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None, ContactSegments]:
+    """:func:`dead_zone_coefficients` in the real basis, as the HB residual needs it.
+
+    ``u_real`` are the real coefficients of ``u``, ``kc`` the one-sided complex ones of
+    ``k``. Returns the real force coefficients (``N`` harmonics), the real-basis matrix
+    ``T`` of multiplication by ``k g'(u)`` (:func:`geardyn.harmonic.basis.real_product_matrix`;
+    ``None`` unless ``want_matrix``) and the segments.
+    """
+    from geardyn.harmonic import _kernels as kn
+
+    fr, stiff, seg = element_terms(np.array(u_real, dtype=float),
+                                   np.array(kc, dtype=complex), float(half_gap),
+                                   int(n_harmonics), int(n_grid))
+    T = kn.real_product_matrix(stiff, int(n_harmonics)) if want_matrix else None
+    return fr, T, seg

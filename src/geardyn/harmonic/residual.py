@@ -15,6 +15,7 @@ continuation, a closing equation).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -23,9 +24,11 @@ from geardyn.harmonic import aft, exact
 from geardyn.harmonic.basis import (
     HarmonicBasis,
     real_product_matrix,
+    to_complex,
     to_real,
     trig_terms_to_real,
 )
+from geardyn.harmonic.exact import ContactSegments
 from geardyn.model.system import System
 
 METHODS = ("exact", "aft")
@@ -84,7 +87,8 @@ class HBProblem:
             kvar = trig_terms_to_real(e.stiffness_variation, s)
             kvar[0] += 1.0
             self.elements.append(
-                ElementData(np.asarray(e.coordinate), np.asarray(e.load), e.half_gap,
+                ElementData(np.array(e.coordinate, dtype=float), np.array(e.load, dtype=float),
+                            e.half_gap,
                             offset, e.stiffness * kvar)
             )
             degree = max(degree, (offset.size - 1) // 2)
@@ -97,15 +101,66 @@ class HBProblem:
         # grid that brackets the switching instants: several points per zero of the
         # highest harmonic present in u
         self.root_grid = int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
-        self._D = derivative_matrix(self.basis)
-        self._D2 = self._D @ self._D
-        self._I = np.eye(self.basis.size)
         sysm = self.system
-        self._KI = np.kron(sysm.stiffness, self._I)
-        self._CD = np.kron(sysm.damping, self._D)
-        self._MD2 = np.kron(sysm.mass, self._D2)
-        self._klin = np.kron(sysm.linear_stiffness(), self._I)
+        n = sysm.n_dof
+        # writable copies: the compiled kernels are specialised on writable arrays
+        self._M = np.array(sysm.mass, dtype=float)
+        self._C = np.array(sysm.damping, dtype=float)
+        self._K = np.array(sysm.stiffness, dtype=float)
+        self._klin_small = sysm.linear_stiffness()
         self._loadw = [np.outer(e.load, e.coordinate) for e in self.elements]
+        self._loadws = (np.array(self._loadw) if self._loadw else np.zeros((0, n, n)))
+        self._kc = [np.array(to_complex(e.stiffness), dtype=complex) for e in self.elements]
+        self._offsets = [np.array(-e.offset, dtype=float) for e in self.elements]
+        # forcing terms the basis holds: (flat index of cos, of sin or -1, power, cos, sin)
+        H = self.basis.size
+        terms = []
+        for f in sysm.forcing:
+            k = f.harmonic * s
+            if k > N:
+                continue
+            row = (f.dof - 1) * H
+            if k == 0:
+                terms.append((row, -1, f.omega_power, f.cos, f.sin))
+            else:
+                terms.append((row + 2 * k - 1, row + 2 * k, f.omega_power, f.cos, f.sin))
+        self._forcing_terms = terms
+        self._forcing_cache: tuple = (None, None, None, None)
+        # one element, few harmonics, exact integrals: residual and Jacobian in one
+        # compiled call (the products by direct convolution, as exact.element_terms does)
+        du = (self._offsets[0].size - 1) // 2 if self.elements else 0
+        self._fused_single = (
+            self.method == "exact" and len(self.elements) == 1
+            and (N + 1) * (2 * (du + self._kc[0].size - 1) + 1) <= exact.FFT_PRODUCT_WORK)
+
+    # dense Kronecker forms of the linear part, built on first use (large for many harmonics)
+    @cached_property
+    def _D(self) -> np.ndarray:
+        return derivative_matrix(self.basis)
+
+    @cached_property
+    def _D2(self) -> np.ndarray:
+        return self._D @ self._D
+
+    @cached_property
+    def _I(self) -> np.ndarray:
+        return np.eye(self.basis.size)
+
+    @cached_property
+    def _KI(self) -> np.ndarray:
+        return np.kron(self.system.stiffness, self._I)
+
+    @cached_property
+    def _CD(self) -> np.ndarray:
+        return np.kron(self.system.damping, self._D)
+
+    @cached_property
+    def _MD2(self) -> np.ndarray:
+        return np.kron(self.system.mass, self._D2)
+
+    @cached_property
+    def _klin(self) -> np.ndarray:
+        return np.kron(self.system.linear_stiffness(), self._I)
 
     # -- sizes ------------------------------------------------------------------------------
     @property
@@ -141,12 +196,33 @@ class HBProblem:
                 out[:, 2 * k] += table[:, h, 1]
         return out.ravel()
 
+    def _forcing_pair(self, omega: float) -> tuple[np.ndarray, np.ndarray]:
+        """``P(W)`` and ``dP/dW`` (flat), cached for the last ``W`` (do not modify)."""
+        w, P, dP, _ = self._forcing_cache
+        if w is not None and w == omega:
+            return P, dP
+        P = np.zeros(self.n_unknowns)
+        dP = np.zeros(self.n_unknowns)
+        # accumulated in the order of the forcing terms, as System.forcing_table does
+        for ic, js, p, c, sn in self._forcing_terms:
+            scale = omega**p
+            P[ic] += scale * c
+            if js >= 0:
+                P[js] += scale * sn
+            if p != 0:
+                rate = p * omega ** (p - 1)
+                dP[ic] += rate * c
+                if js >= 0:
+                    dP[js] += rate * sn
+        self._forcing_cache = (float(omega), P, dP, float(np.max(np.abs(P), initial=0.0)))
+        return P, dP
+
     def forcing(self, omega: float) -> np.ndarray:
         """``P`` (seed Eq. 9-10) as a flat coefficient vector."""
-        return self._table_to_vector(self.system.forcing_table(omega))
+        return self._forcing_pair(omega)[0].copy()
 
     def forcing_domega(self, omega: float) -> np.ndarray:
-        return self._table_to_vector(self.system.forcing_rate_table(omega))
+        return self._forcing_pair(omega)[1].copy()
 
     def truncated_forcing_harmonics(self) -> list[int]:
         """Forcing/offset/stiffness harmonics of ``W`` that the basis cannot represent."""
@@ -158,7 +234,7 @@ class HBProblem:
         """Real coefficients of ``u = w . x - E`` of element ``index``."""
         e = self.elements[index]
         q = e.coordinate @ self.split(A)
-        u = -e.offset.copy()
+        u = self._offsets[index].copy()
         u[: q.size] += q
         return u
 
@@ -179,73 +255,135 @@ class HBProblem:
     ) -> tuple[np.ndarray, list[np.ndarray], list]:
         """Force coefficients and, per element, the harmonic-space matrix ``T_e`` of
         ``k g'(u)`` (the Jacobian is ``sum_e (load_e w_e^T) (x) T_e``)."""
+        F, stiffs, segments = self._element_terms(A, want_jacobian)
+        Ts = [self._product_matrix(c) for c in stiffs] if want_jacobian else []
+        return F, Ts, segments
+
+    def _product_matrix(self, c: np.ndarray) -> np.ndarray:
+        if self.method == "exact":  # one-sided coefficients 0..2N
+            from geardyn.harmonic import _kernels as kn
+
+            return kn.real_product_matrix(c, self.basis.n_harmonics)
+        return real_product_matrix(c, self.basis.n_harmonics)  # two-sided (AFT)
+
+    def _element_terms(self, A: np.ndarray, want_jacobian: bool = True
+                       ) -> tuple[np.ndarray, list[np.ndarray], list]:
+        """Force coefficients ``F_nl`` (flat), per element the coefficients of ``k g'(u)``
+        (one-sided for ``exact``, two-sided for ``aft``) and the contact segments."""
         N = self.basis.n_harmonics
-        n = self.system.n_dof
-        F = np.zeros((n, self.basis.size))
-        Ts = []
+        X = np.array(self.split(A), dtype=float)
+        F = np.zeros((self.system.n_dof, self.basis.size))
+        stiffs = []
         segments = []
+        exact_method = self.method == "exact"
+        if exact_method:
+            from geardyn.harmonic import _kernels as kn
         for i, e in enumerate(self.elements):
-            u = self.element_u(A, i)
-            if self.method == "exact":
-                fc, c2, seg = exact.dead_zone_coefficients(u, e.stiffness, e.half_gap, N,
-                                                           self.root_grid)
+            if exact_method:
+                u = kn.element_u(X, e.coordinate, self._offsets[i])
+                fr, c, seg = exact.element_terms(u, self._kc[i], e.half_gap, N,
+                                                 self.root_grid)
             else:
-                fc, c2, seg = aft.dead_zone_coefficients(u, e.stiffness, e.half_gap, N,
-                                                         self.aft_samples)
+                u = self._offsets[i].copy()
+                u[: X.shape[1]] += e.coordinate @ X
+                fc, c, seg = aft.dead_zone_coefficients(u, e.stiffness, e.half_gap, N,
+                                                        self.aft_samples)
+                fr = to_real(fc, N)
             segments.append(seg)
-            F += np.outer(e.load, to_real(fc, N))
-            if want_jacobian:
-                Ts.append(real_product_matrix(c2, N))
-        return F.ravel(), Ts, segments
+            F += np.outer(e.load, fr)
+            stiffs.append(c)
+        return F.ravel(), stiffs, segments
+
+    def _linear_terms(self, A: np.ndarray, omega: float) -> tuple[np.ndarray, np.ndarray]:
+        """``L(W) A`` and ``dL/dW A`` without forming ``L``."""
+        from geardyn.harmonic import _kernels as kn
+
+        nu = self.basis.frequency(omega)
+        LA, dLA = kn.linear_apply(self._K, self._C, self._M, float(nu),
+                                  np.array(self.split(A), dtype=float))
+        dLA /= self.basis.subharmonic
+        return LA.ravel(), dLA.ravel()
 
     def linear_apply(self, A: np.ndarray, omega: float) -> np.ndarray:
         """``L(W) A`` without forming ``L``: ``K X + nu C X D^T + nu^2 M X (D^2)^T``."""
-        nu = self.basis.frequency(omega)
-        X = self.split(A)
-        s = self.system
-        Xd = np.zeros_like(X)
-        n = np.arange(1, self.basis.n_harmonics + 1)
-        Xd[:, 1::2] = n * X[:, 2::2]
-        Xd[:, 2::2] = -n * X[:, 1::2]
-        Xdd = np.zeros_like(X)
-        Xdd[:, 1:] = -(self.basis.orders[1:] ** 2) * X[:, 1:]
-        return (s.stiffness @ X + nu * (s.damping @ Xd) + nu**2 * (s.mass @ Xdd)).ravel()
+        return self._linear_terms(A, omega)[0]
 
     def residual(self, A: np.ndarray, omega: float) -> np.ndarray:
-        F, _, _ = self.nonlinear(A, want_jacobian=False)
-        return self.linear_apply(A, omega) + F - self.forcing(omega)
+        F, _, _ = self.nonlinear_parts(A, want_jacobian=False)
+        return self.linear_apply(A, omega) + F - self._forcing_pair(omega)[0]
+
+    def _dense_jacobian(self, Ts: list[np.ndarray], omega: float) -> np.ndarray:
+        from geardyn.harmonic import _kernels as kn
+
+        H = self.basis.size
+        if len(Ts) == 1:
+            stack = Ts[0][None]
+        elif Ts:
+            stack = np.array(Ts)
+        else:
+            stack = np.zeros((0, H, H))
+        return kn.assemble_dense(self._K, self._C, self._M, float(self.basis.frequency(omega)),
+                                 self.basis.n_harmonics, self._loadws, stack)
 
     def evaluate(
         self, A: np.ndarray, omega: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
         """Residual ``R``, ``dR/dA`` and ``dR/dW`` at ``(A, W)`` and the contact segments."""
-        F, Jn, segments = self.nonlinear(A)
-        L = self.linear_matrix(omega)
-        R = L @ A + F - self.forcing(omega)
-        JA = L + Jn
-        JW = self.linear_matrix_domega(omega) @ A - self.forcing_domega(omega)
+        if self._fused_single:
+            return self._evaluate_single(A, omega)
+        F, Ts, segments = self.nonlinear_parts(A)
+        LA, dLA = self._linear_terms(A, omega)
+        P, dP = self._forcing_pair(omega)
+        R = LA + F - P
+        JA = self._dense_jacobian(Ts, omega)
+        JW = dLA - dP
         return R, JA, JW, segments
+
+    def _evaluate_single(self, A: np.ndarray, omega: float):
+        """:meth:`evaluate` for one element with few harmonics: two compiled calls."""
+        from geardyn.harmonic import _kernels as kn
+
+        e = self.elements[0]
+        X = np.array(self.split(A), dtype=float)
+        grid = self.root_grid
+        u, spec = kn.element_u_spectrum(X, e.coordinate, self._offsets[0], grid)
+        P, dP = self._forcing_pair(omega)
+        R, JA, JW, starts, states = kn.dense_single(
+            X, u, np.fft.irfft(spec, grid), self._kc[0], e.half_gap, e.load, self._loadw[0],
+            self._K, self._C, self._M, float(self.basis.frequency(omega)),
+            float(self.basis.subharmonic), P, dP)
+        return R, JA, JW, [ContactSegments(starts, states)]
 
     def evaluate_structured(self, A: np.ndarray, omega: float):
         """Residual and a factorised Jacobian with ``solve`` (Woodbury, see ``linsolve``);
         for many harmonics far cheaper than the dense ``K_m``."""
+        R, jac, _, _ = self.evaluate_structured_full(A, omega)
+        return R, jac
+
+    def evaluate_structured_full(self, A: np.ndarray, omega: float):
+        """:meth:`evaluate` with the Jacobian as a :class:`WoodburyJacobian` (its element
+        matrices and factorisation built on its first solve): ``R``, ``dR/dA``, ``dR/dW``
+        and the contact segments."""
         from geardyn.harmonic.linsolve import WoodburyJacobian
 
-        F, Ts, _ = self.nonlinear_parts(A)
-        R = self.linear_apply(A, omega) + F - self.forcing(omega)
+        F, stiffs, segments = self._element_terms(A)
+        LA, dLA = self._linear_terms(A, omega)
+        P, dP = self._forcing_pair(omega)
+        R = LA + F - P
         s = self.system
         jac = WoodburyJacobian(
             s.mass, s.damping, s.stiffness, [e.load for e in self.elements],
             [e.coordinate for e in self.elements], [float(e.stiffness[0]) for e in self.elements],
-            Ts, self.basis.frequency(omega), self.basis.n_harmonics)
-        return R, jac
+            lambda: [self._product_matrix(c) for c in stiffs], self.basis.frequency(omega),
+            self.basis.n_harmonics)
+        return R, jac, dLA - dP, segments
 
     def scale(self, A: np.ndarray, omega: float) -> float:
         """Magnitude against which residuals are judged (forcing and linear forces)."""
-        P = self.forcing(omega)
-        KA = self.system.linear_stiffness() @ self.split(A)
-        return float(max(np.max(np.abs(P), initial=0.0), np.max(np.abs(KA), initial=0.0),
-                         1e-300))
+        self._forcing_pair(omega)
+        p_max = self._forcing_cache[3]
+        KA = self._klin_small @ self.split(A)
+        return float(max(p_max, np.max(np.abs(KA), initial=0.0), 1e-300))
 
 
 def _add_kron(J: np.ndarray, small: np.ndarray, T: np.ndarray) -> None:

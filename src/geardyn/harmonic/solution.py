@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples, to_complex
-from geardyn.harmonic.exact import contact_segments
+from geardyn.harmonic.exact import ContactSegments, contact_segments
 from geardyn.model.system import System
 
 #: impact regimes of an element over a period (MODEL.md)
@@ -69,6 +69,11 @@ class PeriodicSolution:
     method: str
     history: tuple[float, ...] = ()
     meta: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        # memo of derived quantities (extremes, contact segments, impact): the solution is
+        # immutable, so each is computed once
+        object.__setattr__(self, "_memo", {})
 
     # -- time domain ------------------------------------------------------------------------
     @property
@@ -144,9 +149,24 @@ class PeriodicSolution:
     # -- measures ----------------------------------------------------------------------------
     def extremes(self, index: int = 0, which: str = "q") -> tuple[float, float]:
         """Exact min and max over a period of ``q`` or ``u`` of element ``index``."""
-        c = (self.element_coordinate_coefficients(index) if which == "q"
-             else self.element_u_coefficients(index))
-        return _extremes(c)
+        key = ("extremes", index, which)
+        out = self._memo.get(key)
+        if out is None:
+            c = (self.element_coordinate_coefficients(index) if which == "q"
+                 else self.element_u_coefficients(index))
+            out = self._memo[key] = _extremes(c)
+        return out
+
+    def contact_segments(self, index: int = 0) -> ContactSegments:
+        """Exact contact segments (switching instants, states) of element ``index``, in the
+        basis phase ``t`` (:func:`geardyn.harmonic.exact.contact_segments`)."""
+        key = ("segments", index)
+        seg = self._memo.get(key)
+        if seg is None:
+            e = self.system.backlash[index]
+            uc = to_complex(self.element_u_coefficients(index))
+            seg = self._memo[key] = contact_segments(uc, e.half_gap, _root_grid(uc.size - 1))
+        return seg
 
     def amplitude(self, index: int = 0) -> float:
         """Half the peak-to-peak of ``q`` of element ``index``."""
@@ -155,16 +175,18 @@ class PeriodicSolution:
 
     def impact(self, index: int = 0) -> ImpactInfo:
         """Impact regime of element ``index`` (MODEL.md), from the exact extremes of ``u``."""
+        key = ("impact", index)
+        info = self._memo.get(key)
+        if info is not None:
+            return info
         e = self.system.backlash[index]
         lo, hi = self.extremes(index, "u")
         regime, flank = classify_impact(lo, hi, e.half_gap)
-        uc = to_complex(self.element_u_coefficients(index))
-        degree = uc.size - 1
-        grid = int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
-        seg = contact_segments(uc, e.half_gap, grid)
+        seg = self.contact_segments(index)
         frac = float(np.sum((seg.ends - seg.starts)[seg.states != 0]) / (2 * np.pi))
         switches = 0 if seg.starts.size == 1 else int(seg.starts.size)
-        return ImpactInfo(regime, flank, lo, hi, frac, switches)
+        info = self._memo[key] = ImpactInfo(regime, flank, lo, hi, frac, switches)
+        return info
 
     def as_dict(self) -> dict:
         """JSON-ready summary (coefficients per DOF, diagnostics, impact regimes)."""
@@ -187,22 +209,22 @@ class PeriodicSolution:
         }
 
 
+def _root_grid(degree: int) -> int:
+    """Bracketing grid of the switching instants (the rule :class:`HBProblem` uses)."""
+    return int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
+
+
 def _extremes(real: np.ndarray) -> tuple[float, float]:
-    """Min and max of a real trigonometric polynomial: dense grid, then Newton on ``x' = 0``."""
-    c = to_complex(real)
+    """Min and max of a real trigonometric polynomial: dense grid, then Newton on ``x' = 0``
+    (8 steps clipped to half a grid cell; compiled: ``_kernels.extremes``)."""
+    from geardyn.harmonic import _kernels as kn
+
+    real = np.array(real, dtype=float)
+    c = kn.to_complex(real)
     degree = c.size - 1
     if degree == 0:
         return float(c[0].real), float(c[0].real)
     n_grid = int(2 ** int(np.ceil(np.log2(max(64, 16 * degree)))))
-    x = samples(real, n_grid)
-    t = 2 * np.pi * np.array([np.argmin(x), np.argmax(x)]) / n_grid
-    from geardyn.harmonic.exact import eval_onesided
-
-    for _ in range(8):
-        d1 = eval_onesided(c, t, 1)
-        d2 = eval_onesided(c, t, 2)
-        step = np.where(d2 != 0, d1 / np.where(d2 != 0, d2, 1.0), 0.0)
-        step = np.clip(step, -np.pi / n_grid, np.pi / n_grid)
-        t = t - step
-    vals = eval_onesided(c, t)
-    return float(min(vals[0], x.min())), float(max(vals[1], x.max()))
+    x = np.fft.irfft(kn.spectrum(c, n_grid), n_grid)
+    lo, hi = kn.extremes(c, x)
+    return float(lo), float(hi)

@@ -34,11 +34,10 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from geardyn.errors import ConfigError
-from geardyn.harmonic.basis import evaluate, to_complex, trig_terms_to_real
-from geardyn.harmonic.exact import ContactSegments, contact_segments
+from geardyn.harmonic.basis import evaluate, trig_terms_to_real
+from geardyn.harmonic.exact import ContactSegments
 from geardyn.harmonic.solution import PeriodicSolution
 from geardyn.model.system import System
 
@@ -83,10 +82,9 @@ def _root_grid(degree: int) -> int:
 
 
 def element_segments(solution: PeriodicSolution, index: int) -> ContactSegments:
-    """Exact contact segments (in the basis phase ``t``) of element ``index``."""
-    e = solution.system.backlash[index]
-    uc = to_complex(solution.element_u_coefficients(index))
-    return contact_segments(uc, e.half_gap, _root_grid(uc.size - 1))
+    """Exact contact segments (in the basis phase ``t``) of element ``index`` (computed once
+    per solution: :meth:`PeriodicSolution.contact_segments`)."""
+    return solution.contact_segments(index)
 
 
 def _state_at(seg: ContactSegments, phases: np.ndarray) -> np.ndarray:
@@ -106,6 +104,14 @@ def contact_schedule(solution: PeriodicSolution, min_gap: float = 1e-13) -> Cont
     system = solution.system
     nu = solution.basis.frequency(solution.omega)
     period = solution.period
+    if system.n_elements == 1 and not system.backlash[0].is_linear:
+        from geardyn.harmonic import _kernels as kn
+
+        seg = element_segments(solution, 0)
+        taus, chi = kn.schedule_single(np.asarray(seg.starts, dtype=float),
+                                       np.asarray(seg.states, dtype=np.int8), float(nu),
+                                       float(period), float(min_gap))
+        return ContactSchedule(breaks=taus, chi=chi)
     segments: list[ContactSegments | None] = []
     switches = [np.array([0.0, period])]
     for i, e in enumerate(system.backlash):
@@ -186,25 +192,55 @@ def _chain(factors: np.ndarray) -> np.ndarray:
 
 def _exact_factors(system: System, omega: float, schedule: ContactSchedule) -> np.ndarray:
     """``expm(A_k dtau_k)`` of every interval (``A`` constant there)."""
-    A = variational_matrices(system, omega, schedule.chi, np.zeros(schedule.n_intervals))
-    out = np.empty_like(A)
+    n2 = 2 * system.n_dof
+    out = np.empty((schedule.n_intervals, n2, n2))
     # A depends only on the contact state: one eigendecomposition per distinct state, then
     # exp(A dt) = V exp(L dt) V^-1 per interval (expm per interval costs 10-100x more);
-    # an ill-conditioned eigenbasis (near-defective A) falls back to expm
-    states = [tuple(row) for row in np.asarray(schedule.chi)]
-    cache: dict[tuple, tuple | None] = {}
-    for k, key in enumerate(states):
-        if key not in cache:
-            lam, V = np.linalg.eig(A[k])
-            cache[key] = (lam, V, np.linalg.inv(V)) if np.linalg.cond(V) < 1e6 else None
-        dec = cache[key]
-        dt = schedule.durations[k]
+    # an ill-conditioned eigenbasis (near-defective A) falls back to expm. With constant
+    # element stiffness A does not depend on W either, so the states' matrices and
+    # decompositions are kept per system and reused at every point of a branch.
+    states = _state_cache(system) if not has_stiffness_variation(system) else {}
+    durations = schedule.durations
+    chi = np.asarray(schedule.chi, dtype=float)
+    groups: dict[bytes, list[int]] = {}
+    for k in range(chi.shape[0]):
+        groups.setdefault(chi[k].tobytes(), []).append(k)
+    for key, idx in groups.items():
+        entry = states.get(key)
+        if entry is None:
+            A = variational_matrices(system, omega, chi[idx[0]], np.zeros(()))
+            entry = states[key] = (A, _eigen_decomposition(A))
+        A, dec = entry
         if dec is None:
-            out[k] = scipy.linalg.expm(A[k] * dt)
-        else:
+            import scipy.linalg
+
+            for k in idx:
+                out[k] = scipy.linalg.expm(A * durations[k])
+        else:  # every interval of this state at once
             lam, V, Vi = dec
-            out[k] = np.real((V * np.exp(lam * dt)) @ Vi)
+            expo = np.exp(np.multiply.outer(durations[idx], lam))
+            out[idx] = np.real((V[None] * expo[:, None, :]) @ Vi)
     return out
+
+
+#: per system (by identity, a few at a time): contact state -> (A, eigendecomposition)
+_STATE_CACHE: dict[int, tuple[System, dict]] = {}
+_STATE_CACHE_SIZE = 16
+
+
+def _state_cache(system: System) -> dict:
+    entry = _STATE_CACHE.get(id(system))
+    if entry is None or entry[0] is not system:
+        if len(_STATE_CACHE) >= _STATE_CACHE_SIZE:
+            _STATE_CACHE.pop(next(iter(_STATE_CACHE)))
+        entry = _STATE_CACHE[id(system)] = (system, {})
+    return entry[1]
+
+
+def _eigen_decomposition(A: np.ndarray) -> tuple | None:
+    """``(lam, V, V^-1)`` of ``A``, or ``None`` when the eigenbasis is ill-conditioned."""
+    lam, V = np.linalg.eig(A)
+    return (lam, V, np.linalg.inv(V)) if np.linalg.cond(V) < 1e6 else None
 
 
 def _commutator(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -257,6 +293,8 @@ def _magnus_factors(
     nodes = t0[:, None] + h[:, None] * _GAUSS3[None, :]
     A = variational_matrices(system, omega, chi[:, None, :], nodes)
     omega_k = magnus6_generators(A[:, 0], A[:, 1], A[:, 2], h)
+    import scipy.linalg
+
     return scipy.linalg.expm(omega_k)
 
 
@@ -354,7 +392,11 @@ def sort_by_modulus(values: np.ndarray) -> np.ndarray:
 
 def liouville_determinant(system: System, period: float) -> float:
     """``exp(-trace(M^-1 C) T)``: the exact ``det`` of the monodromy (Liouville)."""
-    return float(np.exp(-np.trace(np.linalg.solve(system.mass, system.damping)) * period))
+    states = _state_cache(system)
+    trace = states.get("trace")
+    if trace is None:
+        trace = states["trace"] = np.trace(np.linalg.solve(system.mass, system.damping))
+    return float(np.exp(-trace * period))
 
 
 def floquet(
