@@ -256,3 +256,252 @@ def figure_title(problem: Problem, sol: Any, omega: float) -> str:
     s = problem.system
     return (f"system: {s.n_dof} DOF, {s.n_elements} element(s), W = {sol.omega:.6g}\n"
             f"half gaps {[e.half_gap for e in s.backlash]}; {solver}")
+
+
+# -- time responses (geardyn simulate, geardyn compare) ----------------------------------------
+
+
+def state_columns(problem: Problem, tau: np.ndarray, x: np.ndarray, v: np.ndarray,
+                  q: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
+    """A table of states at the instants ``tau``, in the column order of ``waveform.csv``.
+
+    ``x``, ``v`` are ``(n_dof, nt)``, ``q``, ``u`` are ``(n_el, nt)``. Gear pair:
+    ``tau, x1, x2, q, dte_m, u, v1, v2``; generic system: ``tau, x1..xn, q1..qm, u1..um,
+    v1..vn`` (the same columns as :func:`waveform_columns`).
+    """
+    x, v = np.atleast_2d(x), np.atleast_2d(v)
+    n = problem.system.n_dof
+    q_names = element_names(problem)
+    cols: dict[str, np.ndarray] = {"tau": np.asarray(tau, dtype=float)}
+    for i in range(n):
+        cols[f"x{i + 1}"] = x[i]
+    for e, name in enumerate(q_names):
+        cols[name] = q[e]
+    if problem.gear is not None and q_names == ["q"]:
+        cols["dte_m"] = problem.gear.dte_scale * q[0]
+    for e, name in enumerate(q_names):
+        cols["u" + name[1:]] = u[e]
+    for i in range(n):
+        cols[f"v{i + 1}"] = v[i]
+    return cols
+
+
+def poincare_columns(problem: Problem, periods: np.ndarray, tau: np.ndarray, x: np.ndarray,
+                     v: np.ndarray) -> dict[str, np.ndarray]:
+    """The Poincare table: ``period, tau, x1..xn, v1..vn, q`` (gear) or ``q1..qm`` (system).
+
+    Row ``k`` is the state at ``tau = k T`` (``T = 2 pi / W``, phase 0 of every excitation);
+    ``q_e = w_e . x`` there.
+    """
+    x, v = np.atleast_2d(x), np.atleast_2d(v)
+    n = problem.system.n_dof
+    cols: dict[str, np.ndarray] = {"period": np.asarray(periods, dtype=np.int64),
+                                   "tau": np.asarray(tau, dtype=float)}
+    for i in range(n):
+        cols[f"x{i + 1}"] = x[i]
+    for i in range(n):
+        cols[f"v{i + 1}"] = v[i]
+    for e, name in enumerate(element_names(problem)):
+        cols[name] = problem.system.backlash[e].coordinate @ x
+    return cols
+
+
+def timeseries_dataset(problem: Problem, columns: dict[str, np.ndarray],
+                       poincare: dict[str, np.ndarray], *,
+                       attrs: dict[str, Any] | None = None) -> Any:
+    """Self-describing :class:`xarray.Dataset` of a time response (``timeseries.nc``).
+
+    Variables ``x, v (dof, tau)``, ``q, u (element, tau)``, ``dte_m (tau)`` for a gear pair,
+    and the Poincare samples ``poincare_x, poincare_v (dof, period)``, ``poincare_q
+    (element, period)`` with coordinate ``poincare_tau (period)``. ``attrs`` (parameters,
+    integrator settings, statistics) become netCDF3 attributes (JSON strings for tables).
+    """
+    import xarray as xr
+
+    from geardyn.io.store import nc_attrs
+
+    u = units(problem)
+    n = problem.system.n_dof
+    dofs = [f"x{i + 1}" for i in range(n)]
+    q_names = element_names(problem)
+    nt = columns["tau"].size
+
+    def stack(names: list[str], cols: dict[str, np.ndarray], size: int) -> np.ndarray:
+        return np.stack([cols[k] for k in names]) if names else np.zeros((0, size))
+
+    data_vars: dict[str, Any] = {
+        "x": (("dof", "tau"), stack(dofs, columns, nt),
+              {"long_name": "displacement", "units": u["x"]}),
+        "v": (("dof", "tau"), stack([f"v{i + 1}" for i in range(n)], columns, nt),
+              {"long_name": "velocity dx/dtau", "units": u["v"]}),
+        "q": (("element", "tau"), stack(q_names, columns, nt),
+              {"long_name": "element coordinate q = w . x", "units": u["q"]}),
+        "u": (("element", "tau"), stack(["u" + k[1:] for k in q_names], columns, nt),
+              {"long_name": "dead-zone argument u = q - E", "units": u["u"]}),
+        "poincare_x": (("dof", "period"), stack(dofs, poincare, poincare["tau"].size),
+                       {"long_name": "displacement at tau = k T", "units": u["x"]}),
+        "poincare_v": (("dof", "period"),
+                       stack([f"v{i + 1}" for i in range(n)], poincare, poincare["tau"].size),
+                       {"long_name": "velocity at tau = k T", "units": u["v"]}),
+        "poincare_q": (("element", "period"), stack(q_names, poincare, poincare["tau"].size),
+                       {"long_name": "element coordinate at tau = k T", "units": u["q"]}),
+    }
+    if "dte_m" in columns:
+        data_vars["dte_m"] = (("tau",), columns["dte_m"],
+                              {"long_name": "dynamic transmission error bc q", "units": "m"})
+    coords = {
+        "tau": ("tau", columns["tau"], {"long_name": "dimensionless time", "units": u["tau"]}),
+        "dof": ("dof", np.array(dofs)),
+        "element": ("element", np.arange(1, len(q_names) + 1, dtype=np.int32)),
+        "period": ("period", np.asarray(poincare["period"], dtype=np.int32),
+                   {"long_name": "base periods since tau = 0 (k in tau = k T)"}),
+        "poincare_tau": ("period", poincare["tau"],
+                         {"long_name": "tau = k T of the Poincare sample", "units": u["tau"]}),
+    }
+    from geardyn import __version__
+
+    meta = {
+        "title": "geardyn time response",
+        "geardyn_version": __version__,
+        "model": problem.model,
+        "parameters": problem.parameters(),
+        "units": u,
+        "config_toml": problem.to_toml(),
+        **(attrs or {}),
+    }
+    if problem.gear is not None:
+        meta["dimensionless"] = problem.gear.pair.dimensionless()
+    return xr.Dataset(data_vars, coords=coords, attrs=nc_attrs(meta))
+
+
+def parameter_line(problem: Problem) -> str:
+    """The key parameters in one line (gear pair: c0, e0, f0, b/bc, bc, ct; system: gaps)."""
+    if problem.gear is not None:
+        p = problem.gear.pair
+        return (f"c0 = {p.c0:g}, e0 = {p.e0:g}, f0 = {p.f0:g}, b/bc = {p.b / p.bc:g}, "
+                f"bc = {p.bc:g} m, ct = {p.ct1:g}/{p.ct2:g} N m s/rad")
+    s = problem.system
+    return (f"system: {s.n_dof} DOF, {s.n_elements} element(s), half gaps "
+            f"{[e.half_gap for e in s.backlash]}")
+
+
+def frequency_line(problem: Problem, omega: float) -> str:
+    """``omega = w1/w0 = ..., W = ..., we/w0 = ...`` (gear pair) or ``W = ...`` (system)."""
+    W = problem.base_frequency(omega)
+    if problem.gear is not None:
+        name = f"preset {problem.preset}" if problem.preset else "gear pair"
+        return (f"{name}: omega = w1/w0 = {omega:.6g}, W = {W:.6g}, "
+                f"we/w0 = {problem.omega_mesh(omega):.6g}")
+    return f"system: W = {W:.6g}"
+
+
+def wrap_title(title: str, width: int = 96) -> str:
+    """``title`` with every line wrapped at ``width`` characters (figure titles)."""
+    import textwrap
+
+    return "\n".join("\n".join(textwrap.wrap(line, width)) or line
+                     for line in title.splitlines())
+
+
+def _thin(n: int, limit: int) -> slice:
+    return slice(None, None, max(1, -(-n // limit)))
+
+
+def timeseries_figure(problem: Problem, columns: dict[str, np.ndarray],
+                      poincare: dict[str, np.ndarray], *, title: str,
+                      max_points: int = 200_000) -> Any:
+    """Figure of a time response: the DOFs, the element coordinate(s) with the gap
+    boundaries ``E +- b``, and the Poincare section ``(q, dq/dtau)`` at ``tau = k T``.
+
+    Lines are thinned to at most ``max_points`` points (plain striding; the CSV has all).
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 8.5), layout="constrained")
+    ax_x, ax_q, ax_p = fig.subplots(3, 1, height_ratios=(1.0, 1.0, 1.1))
+    tau = columns["tau"]
+    sl = _thin(tau.size, max_points)
+    gear = problem.gear is not None and "dte_m" in columns
+    for i in range(problem.system.n_dof):
+        ax_x.plot(tau[sl], columns[f"x{i + 1}"][sl], lw=0.8, label=f"x{i + 1}")
+    ax_x.set_ylabel("x_i = rb_i theta_i / bc [-]" if gear else "x_i [dimensionless]")
+    ax_x.set_xlabel("tau = w0 t [dimensionless]" if gear else "tau [dimensionless]")
+    ax_x.grid(True, alpha=0.3)
+    elements = problem.system.backlash
+    names = element_names(problem)
+    if gear:
+        scale = problem.gear.dte_scale  # type: ignore[union-attr]
+        b_m = scale * elements[0].half_gap
+        ax_q.plot(tau[sl], columns["dte_m"][sl], lw=0.8, label="dte")
+        e_m = scale * (columns["q"] - columns["u"])
+        ax_q.plot(tau[sl], (e_m + b_m)[sl], "k--", lw=0.6, label="E +- b (contact beyond)")
+        ax_q.plot(tau[sl], (e_m - b_m)[sl], "k--", lw=0.6)
+        ax_q.set_ylabel("dte = bc q [m]")
+    else:
+        for e, name in enumerate(names):
+            line = ax_q.plot(tau[sl], columns[name][sl], lw=0.8, label=name)[0]
+            off = (columns[name] - columns["u" + name[1:]])[sl]
+            b = elements[e].half_gap
+            ax_q.plot(tau[sl], off + b, "--", lw=0.6, color=line.get_color())
+            ax_q.plot(tau[sl], off - b, "--", lw=0.6, color=line.get_color())
+        ax_q.set_ylabel("q_e = w_e . x [dimensionless]")
+    ax_q.set_xlabel(ax_x.get_xlabel())
+    ax_q.grid(True, alpha=0.3)
+    for ax in (ax_x, ax_q):
+        if ax.lines:
+            ax.legend(loc="upper right", fontsize="small")
+    # Poincare section of each element: q and dq/dtau = w . v at tau = k T
+    v = np.stack([poincare[f"v{i + 1}"] for i in range(problem.system.n_dof)])
+    for e, name in enumerate(names):
+        dq = elements[e].coordinate @ v
+        k = poincare["tau"].size
+        ax_p.scatter(poincare[name], dq, s=6 if k > 50 else 14, c=np.arange(k), cmap="viridis",
+                     label=f"{name} (colour: period)")
+    ax_p.set_xlabel("q = x1 - x2 at tau = k T [dimensionless]" if gear
+                    else "q_e at tau = k T [dimensionless]")
+    ax_p.set_ylabel("dq/dtau at tau = k T [dimensionless]")
+    ax_p.set_title("Poincare section (one point per base period)", fontsize="small")
+    ax_p.grid(True, alpha=0.3)
+    if names:
+        ax_p.legend(loc="best", fontsize="small")
+    fig.suptitle(wrap_title(title), fontsize="medium")
+    return fig
+
+
+def comparison_figure(problem: Problem, hb: dict[str, np.ndarray], tm: dict[str, np.ndarray],
+                      *, title: str, circles: int = 96) -> Any:
+    """Seed Fig. 3: the HB waveform (circles) over the time integration (line), one panel per
+    DOF, and a last panel with their difference relative to the peak-to-peak.
+
+    ``hb`` and ``tm`` are tables on the same ``tau`` grid (:func:`state_columns`); about
+    ``circles`` HB samples are marked.
+    """
+    from matplotlib.figure import Figure
+
+    n = problem.system.n_dof
+    fig = Figure(figsize=(8.0, 2.3 * (n + 1) + 0.6), layout="constrained")
+    axes = fig.subplots(n + 1, 1, sharex=True)
+    tau = tm["tau"]
+    step = max(1, tau.size // circles)
+    gear = problem.gear is not None
+    for i, ax in enumerate(axes[:n]):
+        name = f"x{i + 1}"
+        ax.plot(tau, tm[name], "-", color="tab:blue", lw=1.2, label="Newmark (from rest)")
+        ax.plot(hb["tau"][::step], hb[name][::step], "o", mfc="none", color="tab:red", ms=5,
+                label="IHBM")
+        ax.set_ylabel(f"{name} = rb{i + 1} th{i + 1} / bc [-]" if gear
+                      else f"{name} [dimensionless]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    ax = axes[n]
+    for i in range(n):
+        name = f"x{i + 1}"
+        ptp = float(np.ptp(hb[name])) or 1.0
+        ax.plot(tau, (tm[name] - hb[name]) / ptp, lw=1.0, label=name)
+    ax.set_ylabel("(Newmark - IHBM) / peak-to-peak [-]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_xlabel("tau = w0 t [dimensionless], one steady-state period from tau = k T" if gear
+                  else "tau [dimensionless], one steady-state period from tau = k T")
+    fig.suptitle(wrap_title(title), fontsize="medium")
+    return fig
