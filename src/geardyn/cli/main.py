@@ -40,8 +40,12 @@ from geardyn.errors import ConfigError, NumericalError
 COMMANDS: tuple[str, ...] = (
     "geardyn.cli.check",
     "geardyn.cli.solve",
+    "geardyn.cli.simulate",
+    "geardyn.cli.compare",
     "geardyn.cli.frc",
     "geardyn.cli.plot",
+    "geardyn.cli.bifurcation",
+    "geardyn.cli.basins",
 )
 
 EXIT_OK = 0

@@ -1,0 +1,207 @@
+"""Poincare sections of the attractor reached from one initial state.
+
+:func:`record_attractor` integrates a :class:`~geardyn.model.system.System` past its transient
+and records, once per base period ``T = 2 pi / W`` (at ``tau = k T``, phase 0 of every
+excitation), the state ``(x, v)``; also the sampled waveform of ``q = w . x`` of the first
+element (for the spectrum), the extremes of every element deflection ``u = q - E`` (impact
+regime) and the largest Lyapunov exponent from the tangent dynamics
+(:mod:`geardyn.integrate.tangent`). This is the per-point work of the bifurcation diagrams of
+seed Figs. 5a, 6a, 7a and of the basins of attraction.
+
+Step and sample counts. ``m`` waveform samples per period (default :func:`default_samples`:
+the power of two >= ``4 (H + 1)``, at least 32, with ``H`` the highest excitation harmonic:
+128 for the seed pair with its mesh at the 20th harmonic, so the mesh line and its first
+harmonic are resolved). The Newmark step count per period is the integrator's default
+(:func:`geardyn.integrate.newmark.default_steps_per_period`, 800 steps per fastest period)
+rounded up to a multiple of ``m`` so that every sample falls on a step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from geardyn.errors import require
+from geardyn.integrate._excitation import static_equilibrium
+from geardyn.integrate.newmark import (
+    NewmarkOptions,
+    default_steps_per_period,
+    prepare,
+    run_newmark,
+)
+from geardyn.integrate.response import RecordPlan
+from geardyn.integrate.tangent import run_tangent, sample_coordinate
+from geardyn.model.system import System
+
+
+def _int(value: object, name: str, lo: int) -> int:
+    require(isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= lo,
+            name, f"an integer >= {lo}", value)
+    return int(value)
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """How each attractor is recorded.
+
+    ``transient``: base periods integrated and discarded (default 300, as the seed's Newmark
+    runs); ``record``: base periods recorded (one Poincare point each, default 100).
+    ``steps_per_period`` / ``samples_per_period``: Newmark steps and waveform samples per
+    base period (``None``: module docstring). ``lyapunov``: integrate the tangent dynamics;
+    ``lyapunov_warmup``: periods at the end of the transient over which the tangent vector
+    aligns with the leading direction before its growth is averaged (taken from the transient,
+    so the work does not grow).
+    """
+
+    transient: int = 300
+    record: int = 100
+    steps_per_period: int | None = None
+    samples_per_period: int | None = None
+    lyapunov: bool = True
+    lyapunov_warmup: int = 10
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "transient", _int(self.transient, "transient", 0))
+        object.__setattr__(self, "record", _int(self.record, "record", 4))
+        object.__setattr__(self, "lyapunov_warmup",
+                           _int(self.lyapunov_warmup, "lyapunov_warmup", 0))
+        if self.steps_per_period is not None:
+            object.__setattr__(self, "steps_per_period",
+                               _int(self.steps_per_period, "steps_per_period", 2))
+        if self.samples_per_period is not None:
+            object.__setattr__(self, "samples_per_period",
+                               _int(self.samples_per_period, "samples_per_period", 4))
+        require(isinstance(self.lyapunov, bool), "lyapunov", "true or false", self.lyapunov)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def default_samples(system: System) -> int:
+    """Waveform samples per base period: power of two >= ``4 (H + 1)``, at least 32."""
+    need = max(32, 4 * (system.max_harmonic() + 1))
+    return 1 << (need - 1).bit_length()
+
+
+def steps_and_samples(system: System, omega: float, settings: RecordSettings
+                      ) -> tuple[int, int]:
+    """``(N, m)``: Newmark steps and waveform samples per period, ``m`` dividing ``N``."""
+    m = settings.samples_per_period or default_samples(system)
+    n = settings.steps_per_period or default_steps_per_period(system, omega)
+    # round up, never down: the step only gets finer
+    return int(math.ceil(n / m) * m), int(m)
+
+
+@dataclass(frozen=True)
+class AttractorRecord:
+    """The recorded window of one trajectory (see :func:`record_attractor`).
+
+    ``x_poincare``, ``v_poincare`` (``n_dof x (record + 1)``): the state at ``tau = k T`` from
+    the start of the window to its end. ``q``, ``dq`` (``record * m``): waveform samples of
+    the first element's ``q = w . x`` and ``q'`` (the first DOF if there is no element).
+    ``u_min``, ``u_max`` (``n_el``): deflection extremes over every step of the window.
+    ``lyapunov``: largest Lyapunov exponent per unit ``tau`` (``nan`` if not computed);
+    ``log_growth`` its per-period terms. ``W``: base frequency; ``period``: ``T``.
+    """
+
+    W: float
+    period: float
+    x_poincare: np.ndarray
+    v_poincare: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    half_gaps: np.ndarray
+    lyapunov: float
+    log_growth: np.ndarray
+    samples_per_period: int
+    steps_per_period: int
+    steps: int
+    wall_time: float
+    stats: dict
+
+    @property
+    def n_record(self) -> int:
+        return int(self.x_poincare.shape[1] - 1)
+
+    @property
+    def qvec(self) -> np.ndarray:
+        return np.asarray(self.stats["qvec"])
+
+    @property
+    def poincare_q(self) -> np.ndarray:
+        """``q`` at the end of each recorded period (``record`` points)."""
+        return self.qvec @ self.x_poincare[:, 1:]
+
+    @property
+    def poincare_dq(self) -> np.ndarray:
+        """``q'`` at the end of each recorded period (``record`` points)."""
+        return self.qvec @ self.v_poincare[:, 1:]
+
+    @property
+    def final_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, v)`` at the end of the window (``tau = k T``: continue from here)."""
+        return self.x_poincare[:, -1].copy(), self.v_poincare[:, -1].copy()
+
+    @property
+    def lyapunov_per_period(self) -> float:
+        """Largest Lyapunov exponent per base period (``lyapunov * T``)."""
+        return float(self.lyapunov * self.period)
+
+
+def record_attractor(
+    system: System,
+    omega: float,
+    x0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    settings: RecordSettings | None = None,
+    *,
+    options: NewmarkOptions | None = None,
+) -> AttractorRecord:
+    """Integrate ``settings.transient`` base periods from ``(x0, v0)`` at ``tau = 0`` (default:
+    the static equilibrium at rest), then record ``settings.record`` periods.
+
+    The transient runs in the plain compiled Newmark kernel; the window (and the last
+    ``lyapunov_warmup`` transient periods) in the tangent kernel, which follows the same
+    trajectory (to rounding: it restarts from the Poincare state, recomputing the acceleration
+    from equilibrium). Raises :class:`~geardyn.errors.IntegrationError` on blow-up.
+    """
+    settings = settings or RecordSettings()
+    require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
+    n = system.n_dof
+    x = static_equilibrium(system, omega) if x0 is None else np.array(x0, dtype=float)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    require(x.shape == (n,) and bool(np.all(np.isfinite(x))), "x0", f"{n} finite numbers", x0)
+    require(v.shape == (n,) and bool(np.all(np.isfinite(v))), "v0", f"{n} finite numbers", v0)
+    nsp, m = steps_and_samples(system, omega, settings)
+    opts = replace(options or NewmarkOptions(), steps_per_period=nsp)
+    prepared = prepare(system, omega, opts)
+    warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
+    plain = settings.transient - warm
+    steps = 0
+    wall = 0.0
+    if plain > 0:
+        raw = run_newmark(system, omega, plain, x, v, RecordPlan(0, 1, 0), opts, prepared)
+        x, v = raw.x_poincare[:, -1].copy(), raw.v_poincare[:, -1].copy()
+        steps += raw.steps
+        wall += raw.wall_time
+    qvec = sample_coordinate(system)
+    run = run_tangent(system, omega, settings.record, x, v, samples_per_period=m, n_warm=warm,
+                      tangent=settings.lyapunov, options=opts, prepared=prepared, qvec=qvec)
+    stats = dict(run.stats)
+    stats["qvec"] = qvec.tolist()
+    return AttractorRecord(
+        W=float(omega), period=run.period, x_poincare=run.x_poincare,
+        v_poincare=run.v_poincare, q=run.q, dq=run.dq, u_min=run.u_min, u_max=run.u_max,
+        half_gaps=np.array([e.half_gap for e in system.backlash], dtype=float),
+        lyapunov=run.lyapunov, log_growth=run.log_growth, samples_per_period=m,
+        steps_per_period=nsp, steps=steps + run.steps, wall_time=wall + run.wall_time,
+        stats=stats,
+    )
+
+
+__all__ = ["AttractorRecord", "RecordSettings", "default_samples", "record_attractor",
+           "steps_and_samples"]
