@@ -1,24 +1,41 @@
-"""A full continued amplitude-frequency curve with stability vs a brute-force up-and-down
-time-integration sweep at the same frequency resolution, side by side in one run.
+"""Amplitude-frequency curves: computation time, whole-command time, and two baselines.
 
-The sweep resolution is the median frequency spacing of the continuation points; each sweep
-frequency integrates 150 base periods (140 transient, 10 measured) with the compiled Newmark
-scheme, the state carried over. Both find the jumps; the table reports how far apart.
+1. The issue's case: a 2-DOF gear pair (Table 1 with f0 = 0, ct1 = ct2 = 50 N m s/rad,
+   e0 = 0.1, J2 = 0.1 kg m^2: asymmetric, so both torsional modes resonate) with the mesh
+   engaged at the ends of the range, omega 0.05..0.6, 15 harmonics, Floquet stability at
+   every point: points, computation seconds once compiled (median of 5) and the wall time
+   of the whole ``geardyn frc`` command in a fresh process (min of 3), with an import
+   breakdown.
+2. A "textbook" harmonic balance as the stand-in for an established HB toolbox (none is
+   installable here: NLvib is MATLAB): ``scipy.optimize.fsolve`` on the AFT residual with a
+   finite-difference Jacobian, no continuation (each point starts from the previous
+   solution), the same harmonics and the same frequencies as the continuation points; no
+   stability. Reports the largest amplitude difference and the time ratio.
+3. The continued curve with stability vs a brute-force up-and-down Newmark sweep at the same
+   frequency resolution (150 base periods per frequency, 140 transient, the state carried
+   over); both find the jumps.
 
-Run: ``python benchmarks/bench_frc.py`` (Markdown table on stdout).
+Run: ``python benchmarks/bench_frc.py`` (Markdown tables on stdout; ``--quick`` skips 3).
 """
 
 from __future__ import annotations
 
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 import geardyn as g
-from geardyn.analysis.frequency_sweep import frequency_sweep
 from geardyn.continuation.frc import frequency_response
+
+ISSUE_SETS = {"f0": 0.0, "ct1": 50.0, "ct2": 50.0, "e0": 0.1, "J2": 0.1}
+ISSUE_RANGE = (0.05, 0.6)
+HARMONICS = 15
 
 
 def timed(fn, repeats=3):
@@ -30,7 +47,135 @@ def timed(fn, repeats=3):
     return statistics.median(ts), out
 
 
+def command_wall_time(repeats: int = 3) -> tuple[float, str]:
+    """Min wall time of ``geardyn frc`` for the issue's case in a fresh interpreter."""
+    argv = ["frc", "--preset", "table1", "--from", str(ISSUE_RANGE[0]), "--to",
+            str(ISSUE_RANGE[1]), "--harmonics", str(HARMONICS)]
+    for k, v in ISSUE_SETS.items():
+        argv += ["--set", f"{k}={v}"]
+    best, line = float("inf"), ""
+    for _ in range(repeats):
+        out = tempfile.mkdtemp(prefix="bench_frc.")
+        try:
+            t = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "geardyn.cli.main", *argv, "--out", out],
+                               capture_output=True, text=True, check=True)
+            best = min(best, time.perf_counter() - t)
+            line = r.stdout.splitlines()[0]
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
+    return best, line
+
+
+def import_breakdown() -> list[tuple[str, float]]:
+    """Fresh-process wall time of the pieces the command needs (min of 3 each)."""
+    steps = [("python -c pass", "pass"),
+             ("import numpy", "import numpy"),
+             ("import geardyn.cli.main", "import geardyn.cli.main"),
+             ("config (pydantic)", "import geardyn.io.config"),
+             ("numba kernels, first call (cache)",
+              "import numpy as np; from geardyn.harmonic import _kernels as k; "
+              "a = np.eye(3); k.bordered_solve(a, np.ones(3), np.ones(3), 1.0, np.ones(4))"),
+             ("matplotlib Figure + Agg", "import matplotlib.figure, "
+              "matplotlib.backends.backend_agg"),
+             ("xarray (no longer imported by frc)", "import xarray")]
+    out = []
+    for name, code in steps:
+        ts = []
+        for _ in range(3):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True)
+            ts.append(time.perf_counter() - t)
+        out.append((name, min(ts)))
+    return out
+
+
+def textbook_sweep(system, lams, n_harmonics):
+    """fsolve (finite-difference Jacobian) on the AFT residual at each ``lam`` in turn, from
+    the last converged solution (on failure once more from the static state). Returns the
+    amplitudes (NaN where it failed) and the number of converged points."""
+    from scipy.optimize import fsolve
+
+    from geardyn.harmonic.basis import HarmonicBasis
+    from geardyn.harmonic.newton import HBOptions
+    from geardyn.harmonic.residual import HBProblem
+    from geardyn.harmonic.solution import PeriodicSolution
+
+    basis = HarmonicBasis(n_harmonics)
+    hb = HBProblem(system, basis, method="aft")
+    start = g.solve_periodic(system, float(lams[0]), basis, HBOptions(method="aft"))
+    static = start.coefficients.copy()
+    static[:, 1:] = 0.0  # the mean only
+    static = static.ravel()
+    good = start.coefficients.ravel().copy()
+    amps, converged = [], 0
+    for lam in lams:
+        for guess in (good, static):
+            A = fsolve(lambda a, lam=lam: hb.residual(a, lam), guess, xtol=1e-12)
+            if np.max(np.abs(hb.residual(A, lam))) <= 1e-9 * hb.scale(A, lam):
+                break
+        else:
+            amps.append(np.nan)
+            continue
+        good, converged = A, converged + 1
+        sol = PeriodicSolution(system, float(lam), basis, hb.split(A).copy(), True, 0, 0.0,
+                               "aft")
+        amps.append(sol.amplitude())
+    return np.array(amps), converged
+
+
 def main() -> None:
+    quick = "--quick" in sys.argv
+    with threadpool_limits(1):
+        gs = g.GearPair(**ISSUE_SETS).to_system()
+        Wa, Wb = gs.base_frequency(ISSUE_RANGE[0]), gs.base_frequency(ISSUE_RANGE[1])
+        frequency_response(gs.system, Wa, Wb, HARMONICS)  # compile / load the kernels
+        t_hb, br = timed(lambda: frequency_response(gs.system, Wa, Wb, HARMONICS), 5)
+        t_nostab, _ = timed(lambda: frequency_response(gs.system, Wa, Wb, HARMONICS,
+                                                       stability=False), 5)
+        amp = br.amplitude()
+        peaks = [gs.omega_from_base(br.lam[j]) for j in range(1, amp.size - 1)
+                 if amp[j] > amp[j - 1] and amp[j] > amp[j + 1]]
+        regimes = sorted({p.solution.impact(0).regime for p in br.points})
+    wall, line = command_wall_time()
+    print("## issue case: 2-DOF gear pair, both resonances, 15 harmonics\n")
+    print("| points | harmonics | compute (with Floquet) | compute (no stability) | "
+          "peaks (omega) | impact regimes | whole `geardyn frc` (wall) |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| {len(br.points)} | {HARMONICS} | {t_hb:.3f} s | {t_nostab:.3f} s | "
+          f"{', '.join(f'{p:.3f}' for p in peaks)} | {', '.join(regimes)} | {wall:.2f} s |")
+    print(f"\ncommand output: `{line}`\n")
+    print("| start-up piece (fresh process) | wall |")
+    print("|---|---|")
+    for name, t in import_breakdown():
+        print(f"| {name} | {t:.2f} s |")
+
+    # -- textbook HB baseline --------------------------------------------------------------
+    with threadpool_limits(1):
+        lams = br.lam
+        t_tb, (amps, converged) = timed(lambda: textbook_sweep(gs.system, lams, HARMONICS), 1)
+    ok = np.isfinite(amps)
+    diff = np.abs(amps[ok] - amp[ok])
+    same = diff < 1e-2 * np.max(amp)  # on the same branch (elsewhere it jumped to another)
+    print("\n## textbook HB (fsolve + FD Jacobian on the AFT residual, no continuation) vs "
+          "geardyn (exact IHBM + continuation + Floquet)\n")
+    print("| points | geardyn (with Floquet) | textbook (no stability) | ratio | "
+          "textbook converged | on the same branch | max amplitude diff there |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| {lams.size} | {t_hb:.3f} s | {t_tb:.2f} s | {t_tb / t_hb:.0f}x | "
+          f"{converged} | {int(same.sum())} | {diff[same].max():.2e} |")
+    print("\n(same frequencies as the continuation points, same harmonics; without "
+          "continuation the sweep cannot follow the curve through its folds and lands on "
+          "another branch there; the difference on the same branch is the AFT sampling error "
+          "of the kinked dead zone vs the exact integrals)")
+    if quick:
+        return
+    _sweep_table()
+
+
+def _sweep_table() -> None:
+    from geardyn.analysis.frequency_sweep import frequency_sweep
+
     cases = [("paper preset, omega 0.2..0.45", g.preset("paper"), 0.2, 0.45),
              ("table1 f0=0, omega 0.05..0.6", g.GearPair(f0=0.0), 0.05, 0.6)]
     rows = []
@@ -58,6 +203,7 @@ def main() -> None:
                          f"{t_ti:.2f} s", f"{t_ti / t_hb:.0f}x",
                          ", ".join(f"{f:.4f}" for f in folds) or "-",
                          ", ".join(f"{j:.4f}" for j in jumps) or "-"))
+    print("\n## continuation vs brute-force Newmark sweep\n")
     print("| case | HB points (with Floquet) | HB time | sweep frequencies (up+down) | "
           "sweep time | ratio | folds (omega) | sweep jumps (omega) |")
     print("|---|---|---|---|---|---|---|---|")

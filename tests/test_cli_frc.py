@@ -149,3 +149,75 @@ def test_frc_period_doubling_switches_to_period_two(tmp_path):
     points = json.loads((out / "points.json").read_text())
     assert any(s["kind"] == "period_doubling" and s["period"] == 1
                for s in points["special_points"])
+
+
+def test_frc_png_draws_period_two_branches_in_their_own_legended_style(tmp_path):
+    from matplotlib.colors import to_rgba
+
+    from geardyn.cli import frc
+
+    cfg = tmp_path / "pre.toml"
+    cfg.write_text(HARDENING.replace("stiffness = [[1.0]]", "stiffness = [[0.0]]")
+                   .replace("harmonic = 1\ncos = 0.3",
+                            "harmonic = 0\ncos = 0.2\n[[system.forcing]]\ndof = 1\n"
+                            "harmonic = 1\ncos = 0.2"))
+    out = tmp_path / "pd"
+    assert main(["frc", "--config", str(cfg), "--from", "0.45", "--to", "0.7",
+                 "--harmonics", "16", "--period-doubling", "--out", str(out)]) == 0
+    rows = read_csv(out / "frc.csv")
+    cols = {k: [r[k] for r in rows] for k in rows[0]}
+    points = json.loads((out / "points.json").read_text())
+    fig = frc.figure(cols, points)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    p2 = [lab for lab in labels if lab.startswith("period-2 (base omega/2)")]
+    two = [r for r in rows if r["period"] == "2"]
+    expected = {"stable" if r["stable"] == "1" else "unstable" for r in two}
+    assert {lab.rsplit(", ", 1)[1] for lab in p2} == expected
+    purple = to_rgba(frc.PERIOD2_COLOR)
+    lines = [ln for ln in ax.get_lines() if to_rgba(ln.get_color()) == purple]
+    # exactly the period-2 points are drawn in that colour (runs share their end points)
+    drawn = {(x, y) for ln in lines for x, y in zip(ln.get_xdata(), ln.get_ydata(),
+                                                    strict=True)}
+    assert drawn == {(float(r["omega"]), float(r["amplitude"])) for r in two}
+    for ln in lines:  # stable solid, unstable dashed
+        xs = set(ln.get_xdata())
+        st = {r["stable"] for r in two if float(r["omega"]) in xs}
+        assert ln.get_linestyle() == ("-" if st == {"1"} else "--") or len(st) == 2
+    # no period-1 line uses the period-2 colour
+    one = {(float(r["omega"]), float(r["amplitude"])) for r in rows if r["period"] == "1"}
+    assert not (drawn & one)
+
+
+def test_frc_nc_reads_back_as_the_csv_columns(tmp_path, config):
+    import numpy as np
+    import xarray as xr
+
+    from geardyn.cli.frc import _dataset
+    from geardyn.io.store import nc_attrs, read_netcdf
+
+    out = tmp_path / "nc"
+    assert main(["frc", "--config", str(config), "--from", "0.5", "--to", "2.0",
+                 "--harmonics", "8", "--out", str(out)]) == 0
+    rows = read_csv(out / "frc.csv")
+    ds = read_netcdf(out / "frc.nc")
+    assert ds.sizes["point"] == len(rows)
+    assert list(ds["point"].values) == list(range(len(rows)))
+    assert [str(v) for v in ds["impact"].values] == [r["impact"] for r in rows]
+    np.testing.assert_array_equal(ds["amplitude"].values, [float(r["amplitude"]) for r in rows])
+    assert np.isnan(ds["omega_mesh"].values).all()  # empty cells: not applicable
+    assert "command_line" in ds.attrs and "parameters" in ds.attrs
+    # the same dataset xarray itself writes
+    cols = {"omega": [0.5, 0.75, None], "impact": ["no_impact", "dé", "x"],
+            "curve": ["linear", "", None], "stable": [True, False, None]}
+    attrs = nc_attrs({"text": "a\u00e9", "n": 3, "x": 0.25, "d": {"k": [1, None]}})
+    mine = tmp_path / "mine.nc"
+    mine.write_bytes(_dataset(cols, attrs).to_netcdf())
+    data = {k: ("point", np.array(["" if a is None else a for a in v], dtype=str))
+            if k in ("impact", "curve") else
+            ("point", np.array([np.nan if a is None else float(a) for a in v]))
+            for k, v in cols.items()}
+    ref = tmp_path / "ref.nc"
+    ref.write_bytes(bytes(xr.Dataset(data, coords={"point": np.arange(3, dtype=np.int32)},
+                                     attrs=attrs).to_netcdf(path=None, engine="scipy")))
+    xr.testing.assert_identical(read_netcdf(mine), read_netcdf(ref))

@@ -4,6 +4,7 @@ Floquet stability of every point, folds, jumps, period doubling, grazing (seed F
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import time
 
@@ -28,11 +29,17 @@ Units: omega = w1/w0 (dimensionless rotational frequency of gear 1) for a gear p
 generic [system]; omega_mesh = z1 omega; amplitude, q_* are the dimensionless q = x1 - x2
 (first element); rms_dte_m is the RMS of the fluctuating dynamic transmission error bc q in
 metres; max_multiplier is the largest Floquet multiplier modulus (stable when < 1).
-An interrupted run (Ctrl-C, kill) resumes from its last checkpoint when run again."""
+Every point is saved as it is found (DIR/frc.journal.jsonl, removed when the run completes):
+a run stopped by Ctrl-C or SIGTERM writes frc.csv with its finished points and exits with
+128 + the signal number; a stopped or killed run (even kill -9) resumes from its last saved
+point when the same command is run again, and writes the same files as an uninterrupted run.
+Period-2 branches are drawn in their own colour in frc.png."""
 
 EPILOG = common.parameter_help()
 
 CHECKPOINT = "frc.checkpoint.json"
+#: every continuation point as it is found (append-only JSON lines; removed when complete)
+JOURNAL = "frc.journal.jsonl"
 
 
 def _family(text: str) -> tuple[str, list[float]]:
@@ -138,13 +145,28 @@ def run(args: argparse.Namespace) -> int:
                 "stability": not args.no_stability, "preset": problem.preset,
                 "problem": problem.document}
     out = common.open_output(args, NAME, identity)
-    with out.guard():
-        result = _compute(problem, args, specs, out)
-        _write(problem, args, out, result, family_name)
-        out.complete(points=len(result["rows"]), stop_reasons=result["stop_reasons"])
+    progress: dict = {"curves": [], "current": {}, "restored": 0, "computed": 0}
+    with out.guard(), _interrupts() as caught:
+        try:
+            result = _compute(problem, args, specs, out, progress)
+            _write(problem, args, out, result, family_name)
+        except KeyboardInterrupt:
+            return _interrupted(problem, args, out, progress, family_name, caught)
+        except SystemError as exc:  # an interrupt raised inside a compiled kernel
+            from geardyn.errors import interrupt_cause
+
+            if interrupt_cause(exc) is None:
+                raise
+            return _interrupted(problem, args, out, progress, family_name, caught)
+        out.complete(points=len(result["rows"]), stop_reasons=result["stop_reasons"],
+                     restored_points=progress["restored"],
+                     computed_points=progress["computed"])
+        _journal(out).remove()
     n_sp = len(result["special"])
     print(f"frc: {len(specs)} curve(s), {len(result['rows'])} points, {n_sp} special points "
-          f"in {result['seconds']:.2f} s of computation")
+          f"in {result['seconds']:.2f} s of computation"
+          + (f" (resumed: {progress['restored']} saved points reused, "
+             f"{progress['computed']} computed)" if progress["restored"] else ""))
     for reason in result["stop_reasons"]:
         print(f"  stopped: {reason}")
     for j in result["jumps"]:
@@ -152,6 +174,83 @@ def run(args: argparse.Namespace) -> int:
               + ("" if j["located"] else " (bracketed)"))
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
+
+
+@contextlib.contextmanager
+def _interrupts():
+    """SIGTERM raises KeyboardInterrupt like Ctrl-C (the run stops cleanly, keeping its
+    results); yields a dict that records which signal came (``signal``)."""
+    import signal
+
+    caught: dict = {"signal": None, "defer": 0, "pending": False}
+    _DEFERRAL.append(caught)
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        caught["signal"] = signum
+        if caught["defer"]:  # inside a critical section: raise when it ends
+            caught["pending"] = True
+            return
+        raise KeyboardInterrupt
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, on_signal)
+        except (ValueError, OSError):  # not the main thread: keep the defaults
+            pass
+    try:
+        yield caught
+    finally:
+        _DEFERRAL.remove(caught)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+#: the signal state of the running ``_interrupts`` blocks (innermost last)
+_DEFERRAL: list[dict] = []
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold an interrupt back for the duration (it is raised right after), so that it never
+    falls between saving a point to the journal and recording its row."""
+    state = _DEFERRAL[-1] if _DEFERRAL else None
+    if state is None:
+        yield
+        return
+    state["defer"] += 1
+    try:
+        yield
+    finally:
+        state["defer"] -= 1
+    if not state["defer"] and state["pending"]:
+        state["pending"] = False
+        raise KeyboardInterrupt
+
+
+def _interrupted(problem, args, out, progress, family_name, caught) -> int:
+    """Write the finished points of an interrupted run and say how to resume."""
+    import signal
+    import sys
+
+    for sig in (signal.SIGINT, signal.SIGTERM):  # finish writing what we have
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(sig, signal.SIG_IGN)
+    rows = [r for c in progress["curves"] for r in c["rows"]]
+    rows += [r for branch_rows in progress["current"].values() for r in branch_rows]
+    curves = progress["curves"]
+    partial = {"rows": rows, "special": [x for c in curves for x in c["special"]],
+               "jumps": [j for c in curves for j in c["jumps"]],
+               "stop_reasons": [c["stop_reason"] for c in curves] + ["interrupted"]}
+    _journal(out).close()
+    _write(problem, args, out, partial, family_name, partial=True)
+    name = signal.Signals(caught["signal"]).name if caught["signal"] else "SIGINT"
+    out.update(status="interrupted", signal=name, points=len(rows),
+               restored_points=progress["restored"], computed_points=progress["computed"])
+    print(f"geardyn: error: interrupted ({name}): {len(rows)} finished points saved in "
+          f"{out.path} "
+          f"(frc.csv holds them); run the same command again to resume", file=sys.stderr)
+    return 128 + int(caught["signal"] or signal.SIGINT)
 
 
 def _build_system(problem, pair, system, linear, param, value):
@@ -164,18 +263,53 @@ def _build_system(problem, pair, system, linear, param, value):
     return system.with_half_gaps(0.0) if linear else system
 
 
-def _compute(problem, args, specs, out) -> dict:
-    from geardyn.analysis.measures import solution_row
+def _journal(out):
+    from geardyn.continuation.journal import Journal
+
+    return Journal(out.file(JOURNAL))
+
+
+def _saved_states(out, journal) -> dict:
+    """``(curve key, branch id) -> saved state`` from the journal of a resumed run (the
+    journal of another run, or of none, is discarded)."""
+    records = journal.load() if out.resumed else []
+    if not records or records[0].get("journal") != out.fingerprint:
+        journal.remove()
+        journal.append({"journal": out.fingerprint})
+        return {}
+    states: dict = {}
+    for rec in records[1:]:
+        st = states.setdefault((rec["k"], rec["b"]), {"points": [], "special_points": [],
+                                                      "rows": [], "next_ds": None,
+                                                      "stop_reason": None, "direction": None})
+        if "end" in rec:
+            st["stop_reason"] = rec["end"]
+            continue
+        state = rec["state"]
+        st["points"].append(state["point"])
+        st["special_points"] += state["special"]
+        st["next_ds"] = state["next_ds"]
+        st["rows"].append(rec["row"])
+        st["direction"] = rec.get("dir")
+    return {k: v for k, v in states.items() if v["points"]}
+
+
+def _compute(problem, args, specs, out, progress) -> dict:
+    """All curves; every point goes to the journal as it is found, every finished curve to
+    the checkpoint. ``progress`` holds the finished curves and the rows of the current one
+    (what an interruption keeps)."""
     from geardyn.continuation.frc import default_options, frequency_response, parameter_response
     from geardyn.errors import ConfigError, ConvergenceError, NumericalError
 
     param = args.param
     checkpoint = _read_checkpoint(out.file(CHECKPOINT)) if out.resumed else None
     done = {c["key"] for c in (checkpoint or {}).get("curves", [])}
-    curves = list((checkpoint or {}).get("curves", []))
+    curves = progress["curves"]
+    curves += list((checkpoint or {}).get("curves", []))
+    journal = _journal(out)
+    saved = _saved_states(out, journal)
     hb_options = problem.hb_options()
     basis = problem.basis()
-    t_total = 0.0
     for index, (label, pair, system, linear) in enumerate(specs):
         key = f"{index}:" + ",".join(f"{k}={v}" for k, v in sorted(label.items()))
         if key in done:
@@ -200,6 +334,7 @@ def _compute(problem, args, specs, out) -> dict:
             W = gs0.base_frequency(args.omega)
             mesh = gs0.omega_mesh
             dte = gs0.dte_scale
+            omega_of = None
         span = abs(lam_to - lam_from)
         copt = default_options(lam_from, lam_to, tol=max(hb_options.tol, 1e-10),
                                max_points=args.max_points,
@@ -207,33 +342,29 @@ def _compute(problem, args, specs, out) -> dict:
                                   if args.step else {}),
                                **({"ds_max": max(args.max_step, args.step or 0)}
                                   if args.max_step else {}))
-        rows: list[dict] = []
         stability = not args.no_stability
-        try:
-            if param == "omega":
-                branch = frequency_response(sysm, lam_from, lam_to, basis,
-                                            hb_options=hb_options, options=copt,
-                                            stability=stability)
-            else:
-                def build(v, pair=pair, linear=linear):
-                    return _build_system(problem, pair, None, linear, param, v).system
+        rows_of: dict = {}  # branch id -> rows (saved and new), in order
+        progress["current"] = rows_of
 
-                branch = parameter_response(build, param, W, lam_from, lam_to, basis,
-                                            hb_options=hb_options, options=copt,
-                                            stability=stability)
-        except ConvergenceError as exc:
-            raise ConvergenceError(f"continuation could not start ({exc})",
-                                   residual=exc.residual, iterations=exc.iterations,
-                                   where=f"{param} = {args.start:.6g}") from None
-        except ArithmeticError as exc:
-            raise NumericalError(f"continuation failed: {type(exc).__name__}: {exc}") from exc
-        t_total += time.perf_counter() - start
-        branches = [(branch, index, 1)]
-        if args.period_doubling and param == "omega":
-            branches += _period_doubled(branch, copt, hb_options, stability, index)
-        special, jumps = [], []
-        for br, branch_id, period in branches:
-            for p in br.points:
+        def recorder(branch_id, period, journal_id=None, key=key, label=label, mesh=mesh,
+                     dte=dte, omega_of=omega_of, rows_of=rows_of):
+            """``(resume state or None, on_state, finish)`` of one branch of this curve
+            (``journal_id``: its key in the journal when not ``branch_id``)."""
+            jid = branch_id if journal_id is None else journal_id
+            st = saved.get((key, jid))
+            rows = rows_of[branch_id] = []
+            resume = None
+            if st is not None:
+                rows += st["rows"]
+                progress["restored"] += len(st["rows"])
+                resume = {k: st[k] for k in ("points", "special_points", "next_ds",
+                                             "stop_reason", "direction")}
+            n_special = [len(st["special_points"]) if st else 0]
+
+            def record_point(cont, p):
+                from geardyn.analysis.measures import solution_row
+                from geardyn.continuation.journal import state_record
+
                 omega = omega_of(p.lam) if param == "omega" else args.omega
                 row = {param: p.lam} if param != "omega" else {}
                 row.update(label)
@@ -242,7 +373,51 @@ def _compute(problem, args, specs, out) -> dict:
                                         dte_scale=dte, stability=p.stability,
                                         branch=branch_id))
                 row["period"] = period
-                rows.append(row)
+                rec = {"k": key, "b": jid, "state": state_record(cont, p, n_special[0]),
+                       "row": row}
+                if period != 1:
+                    rec["dir"] = int(cont.options.direction)
+                with _signals_deferred():  # the journal and the rows stay in step
+                    rec = journal.append(rec)
+                    n_special[0] = len(cont.special_points)
+                    rows.append(rec["row"])
+                    progress["computed"] += 1
+
+            def record_end(finished):
+                if st is None or st["stop_reason"] is None:
+                    journal.append({"k": key, "b": jid, "end": finished.stop_reason})
+
+            return resume, record_point, record_end
+
+        try:
+            resume, on_state, finish = recorder(index, 1)
+            if param == "omega":
+                branch = frequency_response(sysm, lam_from, lam_to, basis,
+                                            hb_options=hb_options, options=copt,
+                                            stability=stability, resume=resume,
+                                            on_state=on_state)
+            else:
+                def build(v, pair=pair, linear=linear):
+                    return _build_system(problem, pair, None, linear, param, v).system
+
+                branch = parameter_response(build, param, W, lam_from, lam_to, basis,
+                                            hb_options=hb_options, options=copt,
+                                            stability=stability, resume=resume,
+                                            on_state=on_state)
+            finish(branch)
+        except ConvergenceError as exc:
+            raise ConvergenceError(f"continuation could not start ({exc})",
+                                   residual=exc.residual, iterations=exc.iterations,
+                                   where=f"{param} = {args.start:.6g}") from None
+        except ArithmeticError as exc:
+            raise NumericalError(f"continuation failed: {type(exc).__name__}: {exc}") from exc
+        branches = [(branch, index, 1)]
+        if args.period_doubling and param == "omega":
+            branches += _period_doubled(branch, copt, hb_options, stability, index, recorder)
+        rows: list[dict] = []
+        special, jumps = [], []
+        for br, branch_id, period in branches:
+            rows += rows_of[branch_id]
             for sp in br.special_points:
                 d = sp.as_dict()
                 d["omega"] = omega_of(sp.lam) if param == "omega" else args.omega
@@ -265,8 +440,10 @@ def _compute(problem, args, specs, out) -> dict:
                                                 for br, b_id, _ in branches),
                        "seconds": time.perf_counter() - start,
                        "n": len(rows), "label": label})
+        progress["current"] = {}
         # finished curves survive an interruption: the next run skips them
         out.write_json(CHECKPOINT, {"curves": curves})
+    journal.close()
     rows = [r for c in curves for r in c["rows"]]
     return {"rows": rows, "special": [s for c in curves for s in c["special"]],
             "jumps": [j for c in curves for j in c["jumps"]],
@@ -274,26 +451,31 @@ def _compute(problem, args, specs, out) -> dict:
             "curves": curves, "seconds": sum(c["seconds"] for c in curves)}
 
 
-def _period_doubled(branch, copt, hb_options, stability, index) -> list:
-    """Period-2 branches born at the located period-doubling points of ``branch``."""
+def _period_doubled(branch, copt, hb_options, stability, index, recorder) -> list:
+    """Period-2 branches born at the located period-doubling points of ``branch``
+    (``recorder(branch_id, period)``: resume state and journal callbacks of a branch)."""
     from geardyn.continuation.switching import period_doubled_branch
     from geardyn.errors import NumericalError
 
     out = []
     ends: list[float] = []
     pds = [s for s in branch.special_points if s.kind == "period_doubling" and s.located]
-    for sp in pds:
+    for attempt, sp in enumerate(pds):
         # the end of a traced branch is detected to within a step, not located
         if any(abs(sp.lam - e) <= copt.ds_max for e in ends):
             continue  # the other end of a period-2 branch already traced
+        branch_id = f"{index}.{len(out) + 1}"
+        resume, on_state, finish = recorder(branch_id, 2, f"{index}:pd{attempt}")
         try:
             b2 = period_doubled_branch(sp.solution, copt, hb_options=hb_options,
-                                       stability=stability)
+                                       stability=stability, resume=resume,
+                                       on_state=on_state)
         except NumericalError as exc:
             print(f"  period doubling at W = {sp.lam:.6g}: {exc}")
             continue
+        finish(b2)
         ends.append(b2.points[-1].lam)
-        out.append((b2, f"{index}.{len(out) + 1}", 2))
+        out.append((b2, branch_id, 2))
     return out
 
 
@@ -319,7 +501,9 @@ def _columns(rows: list[dict], lead: list[str]) -> dict[str, list]:
     return {n: [r.get(n) for r in rows] for n in names}
 
 
-def _write(problem, args, out, result, family_name) -> None:
+def _write(problem, args, out, result, family_name, partial: bool = False) -> None:
+    """``frc.csv``, ``points.json`` and (unless ``partial``: an interrupted run's finished
+    points) ``config.toml``, ``frc.nc``, ``frc.png``."""
     from geardyn.io.store import command_line, nc_attrs
 
     lead = ([args.param] if args.param != "omega" else []) + (
@@ -343,7 +527,11 @@ def _write(problem, args, out, result, family_name) -> None:
             "stop_reasons": result["stop_reasons"]}
     points = {"special_points": result["special"], "jumps": result["jumps"],
               "stop_reasons": result["stop_reasons"], "plot": plot, **meta}
+    if partial:
+        points["interrupted"] = True
     out.write_json("points.json", points)
+    if partial:
+        return
     out.write_text("config.toml", problem.to_toml())
     out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(meta)))
     out.write_figure("frc.png", figure(cols, points))
@@ -365,8 +553,14 @@ def figure(cols: dict[str, list], points: dict):
     def flag(v):
         return True if v in (None, "") else bool(int(float(v))) if not isinstance(v, bool) else v
 
+    period = cols.get("period") or [None] * len(cols[x])
+    doubled = [i for i in range(len(cols[x])) if str(period[i]) not in ("", "None", "1")]
+    skip = set(doubled)
     curves, labels = [], []
     for k, idx in groups.items():
+        idx = [i for i in idx if i not in skip]
+        if not idx:
+            continue
         curves.append({x: [float(cols[x][i]) for i in idx],
                        "amplitude": [float(cols["amplitude"][i]) for i in idx],
                        "stable": [flag(cols["stable"][i]) for i in idx],
@@ -375,9 +569,43 @@ def figure(cols: dict[str, list], points: dict):
         labels.append(", ".join(f"{g} = {v}" for g, v in zip(plot["group_by"], k,
                                                                strict=True)) or None)
     special = [{**sp, x: sp.get(x, sp["omega"])} for sp in points["special_points"]]
-    return frc_figure(curves, x=x, xlabel=plot["xlabel"], ylabel=plot["ylabel"],
-                      special=special, labels=labels if any(labels) else None,
-                      title=plot["title"])
+    fig = frc_figure(curves, x=x, xlabel=plot["xlabel"], ylabel=plot["ylabel"],
+                     special=special, labels=labels if any(labels) else None,
+                     title=plot["title"])
+    if doubled:
+        _draw_period_doubled(fig.axes[0], cols, x, doubled, flag)
+    return fig
+
+
+#: style of the period-2 branches (traced in the basis of W/2): one colour whatever the
+#: impact regime, stable solid, unstable dashed
+PERIOD2_COLOR = "tab:purple"
+PERIOD2_LABEL = "period-2 (base omega/2)"
+
+
+def _draw_period_doubled(ax, cols, x, rows, flag) -> None:
+    """Overlay the period-2 rows (indices ``rows``) on ``ax``, one line per run of equal
+    stability within a branch, and redo the legend."""
+    by_branch: dict[str, list[int]] = {}
+    for i in rows:
+        by_branch.setdefault(str(cols["branch"][i]), []).append(i)
+    seen = set()
+    for idx in by_branch.values():
+        xs = [float(cols[x][i]) for i in idx]
+        amp = [float(cols["amplitude"][i]) for i in idx]
+        stable = [flag(cols["stable"][i]) for i in idx]
+        start = 0
+        for j in range(1, len(idx) + 1):
+            if j == len(idx) or stable[j] != stable[start]:
+                seg = slice(start, min(j + 1, len(idx)))  # runs join: no gap in the curve
+                label = None
+                if stable[start] not in seen:
+                    seen.add(stable[start])
+                    label = f"{PERIOD2_LABEL}, {'stable' if stable[start] else 'unstable'}"
+                ax.plot(xs[seg], amp[seg], "-" if stable[start] else "--",
+                        color=PERIOD2_COLOR, lw=1.8 if stable[start] else 1.2, label=label)
+                start = j
+    ax.legend(fontsize=7, loc="best")
 
 
 def replot(directory) -> list:
@@ -408,14 +636,90 @@ def _title(problem, args) -> str:
 
 
 def _dataset(cols: dict[str, list], attrs: dict):
+    """The ``frc.nc`` dataset: one variable per ``frc.csv`` column along ``point``.
+
+    Written by :class:`NetCDF3` (the netCDF3 classic file xarray's scipy engine writes for
+    the same dataset, without importing xarray, dask and scipy.io: about 1 s of the
+    command's start-up)."""
     import numpy as np
-    import xarray as xr
 
     n = len(next(iter(cols.values()))) if cols else 0
     data = {}
     for k, v in cols.items():
         if all(isinstance(a, str) or a is None for a in v) and any(isinstance(a, str) for a in v):
-            data[k] = ("point", np.array(["" if a is None else a for a in v], dtype=str))
+            data[k] = np.array(["" if a is None else a for a in v], dtype=str)
         else:
-            data[k] = ("point", np.array([np.nan if a is None else float(a) for a in v]))
-    return xr.Dataset(data, coords={"point": np.arange(n)}, attrs=attrs)
+            data[k] = np.array([np.nan if a is None else float(a) for a in v])
+    return NetCDF3(n, data, attrs)
+
+
+class NetCDF3:
+    """A netCDF3 classic (CDF-1) file of 1-D variables along ``point`` (float64, or text as
+    ``char`` with a ``string<N>`` dimension and ``_Encoding = utf-8``), an int32 ``point``
+    coordinate and global attributes (str, int, float): the layout and conventions of
+    ``xarray.Dataset.to_netcdf(engine="scipy")``, which reads it back as the same dataset."""
+
+    def __init__(self, n: int, data: dict, attrs: dict) -> None:
+        self.n, self.data, self.attrs = n, data, attrs
+
+    def to_netcdf(self, path=None, engine: str = "scipy") -> bytes:  # noqa: ARG002
+        import struct
+
+        import numpy as np
+
+        def pad(b: bytes) -> bytes:
+            return b + b"\0" * (-len(b) % 4)
+
+        def name(t: str) -> bytes:
+            b = t.encode()
+            return struct.pack(">i", len(b)) + pad(b)
+
+        def attr_list(attrs: dict) -> bytes:
+            if not attrs:
+                return b"\0" * 8
+            out = struct.pack(">ii", 0x0C, len(attrs))
+            for k, v in attrs.items():
+                if isinstance(v, str):
+                    b = v.encode()
+                    out += name(k) + struct.pack(">ii", 2, len(b)) + pad(b)
+                elif isinstance(v, bool | int | np.integer):
+                    out += name(k) + struct.pack(">iii", 4, 1, int(v))
+                else:
+                    out += name(k) + struct.pack(">iid", 6, 1, float(v))
+            return out
+
+        dims = {"point": self.n}
+        variables = []  # (name, dim names, type, attrs, payload)
+        for k, v in self.data.items():
+            if v.dtype.kind == "U":
+                enc = [a.encode() for a in v.tolist()]
+                width = max([1, *map(len, enc)])
+                dim = f"string{width}"
+                dims.setdefault(dim, width)
+                payload = b"".join(e.ljust(width, b"\0") for e in enc)
+                variables.append((k, ("point", dim), 2, {"_Encoding": "utf-8"}, payload))
+            else:
+                variables.append((k, ("point",), 6, {"_FillValue": float("nan")},
+                                  np.asarray(v, dtype=">f8").tobytes()))
+        variables.append(("point", ("point",), 4, {},
+                          np.arange(self.n, dtype=">i4").tobytes()))
+        dim_ids = {d: i for i, d in enumerate(dims)}
+        head = b"CDF\x01" + struct.pack(">i", 0)
+        head += struct.pack(">ii", 0x0A, len(dims)) + b"".join(
+            name(d) + struct.pack(">i", size) for d, size in dims.items())
+        head += attr_list(self.attrs)
+
+        def var_list(offsets: list[int]) -> bytes:
+            out = struct.pack(">ii", 0x0B, len(variables))
+            for (k, vd, typ, va, payload), begin in zip(variables, offsets, strict=True):
+                out += name(k) + struct.pack(">i", len(vd))
+                out += b"".join(struct.pack(">i", dim_ids[d]) for d in vd)
+                out += attr_list(va) + struct.pack(">iii", typ, len(pad(payload)), begin)
+            return out
+
+        start = len(head) + len(var_list([0] * len(variables)))
+        offsets, pos = [], start
+        for v in variables:
+            offsets.append(pos)
+            pos += len(pad(v[4]))
+        return head + var_list(offsets) + b"".join(pad(v[4]) for v in variables)

@@ -89,6 +89,9 @@ class SpecialPoint:
     multipliers: list = field(default_factory=list)
     detail: str = ""
     solution: PeriodicSolution | None = field(default=None, repr=False, compare=False)
+    #: continuation parameter of ``solution`` (the branch point it was taken from; ``lam`` is
+    #: interpolated when the point is only bracketed)
+    source_lam: float | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         mult = [[float(np.real(m)), float(np.imag(m))] for m in self.multipliers]
@@ -119,6 +122,23 @@ class Continuation:
         self.special_points: list[SpecialPoint] = []
         self.stop_reason = "not started"
         self.last_residual = float("nan")
+        #: arclength of the next step (set before every point is yielded: with the points and
+        #: the special points it is the whole state a resumed run needs)
+        self.next_ds = options.ds
+        self._restored: str | None = None
+
+    def restore(self, points: list[BranchPoint], special_points: list[SpecialPoint],
+                next_ds: float, stop_reason: str | None = None) -> None:
+        """Continue from saved state instead of starting: ``points`` (the last one is the
+        point the next step leaves from; it needs its solution and stability), the special
+        points found so far and the step ``next_ds``. With ``stop_reason`` the branch is
+        finished and the iterator yields nothing more. The points are not yielded again."""
+        if not points:
+            raise ValueError("restore: needs at least one point")
+        self.points = list(points)
+        self.special_points = list(special_points)
+        self.next_ds = float(next_ds)
+        self._restored = stop_reason or ""
 
     # -- linear algebra of the augmented system -----------------------------------------------
     def _dot(self, y1: np.ndarray, y2: np.ndarray) -> float:
@@ -236,11 +256,19 @@ class Continuation:
         from geardyn.continuation import events
 
         opt = self.options
-        p = self.start()
-        self.points.append(p)
-        self.stop_reason = "running"
-        yield p
-        ds = opt.ds
+        if self._restored is None:
+            p = self.start()
+            self.points.append(p)
+            self.stop_reason = "running"
+            self.next_ds = opt.ds
+            yield p
+        else:
+            if self._restored:
+                self.stop_reason = self._restored
+                return
+            p = self.points[-1]
+            self.stop_reason = "running"
+        ds = self.next_ds
         while True:
             if len(self.points) >= opt.max_points:
                 self.stop_reason = f"max_points ({opt.max_points}) reached"
@@ -272,10 +300,11 @@ class Continuation:
             q = BranchPoint(len(self.points), q.lam, q.A, q.tangent, q.iterations, q.ds,
                             q.solution, q.stability)
             self.points.append(q)
-            yield q
-            p = q
             grow = np.sqrt(opt.target_iterations / max(it, 1))
             ds = float(np.clip(ds * np.clip(grow, 0.5, 2.0), opt.ds_min, opt.ds_max))
+            self.next_ds = ds
+            yield q
+            p = q
 
     def _point_on_bound(self, p: BranchPoint, q: BranchPoint, bound: float
                         ) -> BranchPoint | None:

@@ -134,7 +134,7 @@ def _record(cont: Continuation, kind: str, p: BranchPoint, q: BranchPoint,
     return SpecialPoint(kind=kind, lam=float(lam), omega=float(cont.problem.omega(lam)),
                         located=bool(ok), index=q.index if q.index else len(cont.points),
                         amplitude=float(src.solution.amplitude()), multipliers=mult,
-                        detail=detail, solution=src.solution)
+                        detail=detail, solution=src.solution, source_lam=float(src.lam))
 
 
 def detect(cont: Continuation, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:

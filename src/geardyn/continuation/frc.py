@@ -79,10 +79,17 @@ def trace(
     n_dof: int = 1,
     on_point: Callable[[BranchPoint], None] | None = None,
     parameter: str = "omega",
+    resume: dict | None = None,
+    on_state: Callable[[Continuation, BranchPoint], None] | None = None,
 ) -> Branch:
     """Continue ``problem`` from ``(A0, lam_from)`` towards ``lam_to``; return the branch.
 
-    ``on_point`` is called with every new point (for streaming to disk).
+    ``on_point`` is called with every new point (for streaming to disk); ``on_state`` with
+    the driver and every new point, when the driver's state (:attr:`Continuation.next_ds`,
+    its special points) is that after the point: what :mod:`geardyn.continuation.journal`
+    saves. ``resume`` is such a saved state (``points``, ``special_points`` as journal
+    records, ``next_ds``, ``stop_reason``): the branch continues from its last point (``A0``
+    is then unused) and only new points are passed to the callbacks.
     """
     if stability is True:
         stability = default_stability()
@@ -91,7 +98,13 @@ def trace(
     if options is None:
         options = default_options(lam_from, lam_to)
     cont = Continuation(problem, A0, lam_from, options, stability=stability, n_dof=n_dof)
+    if resume is not None:
+        from geardyn.continuation.journal import restore
+
+        restore(cont, resume)
     for p in cont:
+        if on_state is not None:
+            on_state(cont, p)
         if on_point is not None:
             on_point(p)
     return Branch(tuple(cont.points), tuple(cont.special_points), cont.stop_reason, parameter)
@@ -122,15 +135,28 @@ def frequency_response(
     options: ContinuationOptions | None = None,
     stability: Callable | None | bool = True,
     on_point: Callable[[BranchPoint], None] | None = None,
+    resume: dict | None = None,
+    on_state: Callable[[Continuation, BranchPoint], None] | None = None,
 ) -> Branch:
-    """Amplitude-frequency curve of ``system`` for base frequencies ``W_from -> W_to``."""
+    """Amplitude-frequency curve of ``system`` for base frequencies ``W_from -> W_to``
+    (``resume``, ``on_state``: see :func:`trace`)."""
     hb_options = hb_options or HBOptions()
-    start = solve_periodic(system, W_from, basis, hb_options)
-    problem = FrequencyProblem(system, start.basis, hb_options.method, hb_options.aft_samples)
+    if resume is None:
+        start = solve_periodic(system, W_from, basis, hb_options)
+        basis, A0 = start.basis, start.coefficients.ravel()
+    else:
+        basis, A0 = _resolve_basis(system, basis), None
+    problem = FrequencyProblem(system, basis, hb_options.method, hb_options.aft_samples)
     if options is None:
         options = default_options(W_from, W_to, tol=max(hb_options.tol, 1e-10))
-    return trace(problem, start.coefficients.ravel(), W_from, W_to, options=options,
-                 stability=stability, n_dof=system.n_dof, on_point=on_point)
+    return trace(problem, A0, W_from, W_to, options=options, stability=stability,
+                 n_dof=system.n_dof, on_point=on_point, resume=resume, on_state=on_state)
+
+
+def _resolve_basis(system: System, basis) -> HarmonicBasis:
+    from geardyn.harmonic.newton import default_basis
+
+    return basis if isinstance(basis, HarmonicBasis) else default_basis(system, basis)
 
 
 def parameter_response(
@@ -145,14 +171,21 @@ def parameter_response(
     options: ContinuationOptions | None = None,
     stability: Callable | None | bool = True,
     on_point: Callable[[BranchPoint], None] | None = None,
+    resume: dict | None = None,
+    on_state: Callable[[Continuation, BranchPoint], None] | None = None,
 ) -> Branch:
-    """Continuation in a model parameter ``name`` (``build(value)`` gives the system)."""
+    """Continuation in a model parameter ``name`` (``build(value)`` gives the system;
+    ``resume``, ``on_state``: see :func:`trace`)."""
     hb_options = hb_options or HBOptions()
     system = build(p_from)
-    start = solve_periodic(system, W, basis, hb_options)
-    problem = ParameterProblem(build, W, start.basis, hb_options.method,
-                               hb_options.aft_samples)
+    if resume is None:
+        start = solve_periodic(system, W, basis, hb_options)
+        basis, A0 = start.basis, start.coefficients.ravel()
+    else:
+        basis, A0 = _resolve_basis(system, basis), None
+    problem = ParameterProblem(build, W, basis, hb_options.method, hb_options.aft_samples)
     if options is None:
         options = default_options(p_from, p_to, tol=max(hb_options.tol, 1e-9))
-    return trace(problem, start.coefficients.ravel(), p_from, p_to, options=options,
-                 stability=stability, n_dof=system.n_dof, on_point=on_point, parameter=name)
+    return trace(problem, A0, p_from, p_to, options=options, stability=stability,
+                 n_dof=system.n_dof, on_point=on_point, parameter=name, resume=resume,
+                 on_state=on_state)

@@ -36,6 +36,8 @@ def period_doubled_branch(
     hb_options: HBOptions | None = None,
     stability=True,
     step: float | None = None,
+    resume: dict | None = None,
+    on_state=None,
 ) -> Branch:
     """Trace the period-2 branch born at the period-doubling point ``solution``.
 
@@ -43,6 +45,10 @@ def period_doubled_branch(
     new branch (``lam`` is the base frequency ``W``). Both senses are tried: the branch is
     continued along ``+phi`` and, if that returns to period 1 at once, along ``-phi``.
     Raises :class:`NumericalError` if no period-2 solution is reached.
+
+    ``on_state(cont, point)`` is called with every new point (see
+    :func:`geardyn.continuation.frc.trace`); ``resume`` continues a saved state, which also
+    holds the ``direction`` the branch was traced in (``branch.meta["direction"]``).
     """
     hb_options = hb_options or HBOptions()
     system = solution.system
@@ -60,6 +66,14 @@ def period_doubled_branch(
     phi[odd] = Vt[-1]
     stab = default_stability() if stability is True else (stability or None)
     ds = step if step is not None else options.ds
+    meta = {"born_at": W, "period": 2, "singular_value": float(sv[-1])}
+    if resume is not None:
+        from geardyn.continuation.journal import restore
+
+        opts = ContinuationOptions(**{**options.__dict__, "direction": resume["direction"]})
+        cont = Continuation(problem, A0, W, opts, stability=stab, n_dof=system.n_dof)
+        restore(cont, resume)
+        return _follow(cont, resume["direction"], meta, on_state)
     for sign in (1.0, -1.0):
         cont = Continuation(problem, A0, W, options, stability=stab, n_dof=system.n_dof)
         t = np.concatenate([sign * phi, [0.0]])
@@ -79,9 +93,20 @@ def period_doubled_branch(
         direction = (1 if away > 0 else -1) if away != 0 else (1 if tangent[-1] >= 0 else -1)
         opts = ContinuationOptions(**{**options.__dict__, "direction": direction})
         cont.options = opts
-        points: list[BranchPoint] = []
-        peak = 0.0
-        reason = None
+        cont.next_ds = opts.ds
+        return _follow(cont, direction, meta, on_state)
+    raise NumericalError(f"period doubling at W={W:.6g}: no period-2 branch found along the "
+                         f"critical direction (smallest singular value {sv[-1]:.2e})")
+
+
+def _follow(cont: Continuation, direction: int, meta: dict, on_state) -> Branch:
+    """Run ``cont`` (fresh or restored) until it ends or rejoins the period-1 branch."""
+    points: list[BranchPoint] = list(cont.points)  # restored points count as traced
+    peak = max((odd_fraction(p.solution) for p in points), default=0.0)
+    reason = None
+    if cont._restored:  # a finished branch
+        reason = cont._restored
+    else:
         for p in cont:
             points.append(p)
             frac = odd_fraction(p.solution)
@@ -90,9 +115,9 @@ def period_doubled_branch(
                 # back on the period-1 branch: the period-2 branch ended at another
                 # period-doubling point (beyond it lies the time-shifted copy of itself)
                 reason = f"rejoined the period-1 branch at W = {p.lam:.8g}"
+            if on_state is not None:
+                on_state(cont, p)
+            if reason is not None:
                 break
-        return Branch(tuple(cont.points), tuple(cont.special_points),
-                      reason or cont.stop_reason, "omega",
-                      meta={"born_at": W, "period": 2, "singular_value": float(sv[-1])})
-    raise NumericalError(f"period doubling at W={W:.6g}: no period-2 branch found along the "
-                         f"critical direction (smallest singular value {sv[-1]:.2e})")
+    return Branch(tuple(cont.points), tuple(cont.special_points),
+                  reason or cont.stop_reason, "omega", meta={**meta, "direction": direction})
