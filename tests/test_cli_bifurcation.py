@@ -185,13 +185,25 @@ def test_killed_run_resumes_without_recomputing_finished_chunks(config, tmp_path
 
     fresh = tmp_path / "fresh"  # uninterrupted, and in this process instead of 2 workers
     assert main(sweep_args(config, fresh, jobs=1)) == 0
-    for name in FINAL:
-        assert (killed / name).read_bytes() == (fresh / name).read_bytes(), name
+    same_outputs(killed, fresh)
     # and once more on a finished folder: nothing computed, identical files
     assert main(sweep_args(config, fresh, jobs=1)) == 0
     assert json.loads((fresh / "run.json").read_text())["computed_chunks"] == 0
-    for name in FINAL:
-        assert (killed / name).read_bytes() == (fresh / name).read_bytes(), name
+    same_outputs(killed, fresh)
+
+
+def same_outputs(a: Path, b: Path, names=FINAL) -> None:
+    """Every final file byte for byte; a netCDF dataset too, except the command line it
+    records (``--jobs 2`` vs ``--jobs 1``), which must be the run's own."""
+    for name in names:
+        if not name.endswith(".nc"):
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+            continue
+        da, db = read_netcdf(a / name), read_netcdf(b / name)
+        for d, folder in ((da, a), (db, b)):
+            manifest = json.loads((folder / "run.json").read_text())
+            assert d.attrs.pop("command_line") == manifest["command_line"]
+        assert da.identical(db), name
 
 
 def test_basins_cli(config, tmp_path, capsys):

@@ -157,3 +157,134 @@ def test_fuzz_vocabulary_can_succeed(argv):
     with cheap_solver():
         code, _, err = run_captured(argv)
     assert code == 0, err
+
+
+# ---- every subcommand -------------------------------------------------------------------------
+
+import geardyn.analysis.basins as basins_module  # noqa: E402
+import geardyn.analysis.poincare as poincare_module  # noqa: E402
+import geardyn.cli.simulate as simulate_cli  # noqa: E402
+import geardyn.integrate as integrate_module  # noqa: E402
+import geardyn.sweeps.executor as executor_module  # noqa: E402
+
+_OSC = _WORK / "osc.toml"
+_OSC.write_text("[system]\nmass = [[1.0]]\ndamping = [[0.1]]\nstiffness = [[0.0]]\n"
+                "[[system.backlash]]\ncoordinate = [1.0]\nload = [1.0]\nhalf_gap = 1.0\n"
+                "[[system.forcing]]\ndof = 1\nharmonic = 0\ncos = 0.2\n"
+                "[[system.forcing]]\ndof = 1\nharmonic = 1\ncos = 0.2\n")
+
+COMMANDS = ["solve", "check", "simulate", "compare", "bifurcation", "basins", "plot"]
+EVERY_VOCABULARY = [
+    *COMMANDS, "--omega", "0.5", "0.3", "-1", "0", "x", "nan", "1e400", "--out", "{out}",
+    "{out}", str(_BLOCKER), "--force", "--preset", "table1", "--config", str(_OSC), str(_GOOD),
+    str(_BAD), str(_WORK / "no.toml"), "--set", "f0=0", "ct1=0", "km=abc",
+    "system.damping=[[0.0]]", "solver.aft_samples=5", "--harmonics", "3", "--method", "aft",
+    "newmark", "reference-", "--periods", "--transient", "--record", "--record-every",
+    "--steps-per-period", "--samples-per-period", "2", "4", "16", "--x0", "--v0", "1,2",
+    "--x0=-1", "--tol", "1e-6", "2", "--max-periods", "--param", "omega", "c0",
+    "system.damping[1][1]", "system.mass[2][2]", "--from", "--to", "0.45", "0.5", "--steps",
+    "--mode", "up", "down", "fresh", "--runs", "--seed", "--spread", "--jobs", "1", "0",
+    "--scheduler", "nowhere", "--chunk-size", "--grid", "2x2", "3x0", "--x-range", "1,2",
+    "2,1", "--v-range=-0.1,0.1", "--dof", "--match-tol", "--no-hb", "--no-lyapunov",
+    "--period-tol", "--max-period", "--lyapunov-tol", "--progress", "--no-progress",
+    str(_WORK / "out0"), str(_WORK / "out1"), "--", "-h",
+]
+every_token = st.one_of(st.sampled_from(EVERY_VOCABULARY), st.text(max_size=6))
+
+
+@contextlib.contextmanager
+def cheap_everything():
+    """Every fuzzed run stays small whatever the arguments ask for: at most 4 harmonics, a few
+    integrated periods, a 2 x 2 basin grid, a few Newmark periods to settle, no process
+    pool (the executor options are still validated by the real code)."""
+    real = (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+            basins_module.BasinPlan, executor_module.make_executor)
+
+    def steady_state(*args, **kwargs):
+        kwargs["max_periods"] = min(kwargs.get("max_periods", 30), 30)
+        return real[0](*args, **kwargs)
+
+    def integrate(system, W, method, total, first, nsp, stride, x0, v0):
+        first = min(first, 2)
+        return real[1](system, W, method, first + min(total - first, 3), first, nsp, stride,
+                       x0, v0)
+
+    def record_settings(*, transient=300, record=100, **kwargs):
+        return real[2](transient=min(transient, 6), record=max(4, min(record, 6)), **kwargs)
+
+    def basin_plan(system, W, x_values, v_values, *args, **kwargs):
+        return real[3](system, W, tuple(x_values)[:2], tuple(v_values)[:2], *args, **kwargs)
+
+    def make_executor(*args, **kwargs):
+        real[4](*args, **kwargs).close()  # validates (and never connects: no '://' in vocab)
+        return executor_module.SerialExecutor()
+
+    (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+     basins_module.BasinPlan, executor_module.make_executor) = (
+        steady_state, integrate, record_settings, basin_plan, make_executor)
+    try:
+        with cheap_solver():
+            yield
+    finally:
+        (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+         basins_module.BasinPlan, executor_module.make_executor) = real
+
+
+EVERY = settings(max_examples=60, deadline=None,
+                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@EVERY
+@given(command=st.sampled_from(COMMANDS), tokens=st.lists(every_token, max_size=10))
+def test_random_argument_lists_of_every_subcommand(command, tokens):
+    out = str(_WORK / f"e{next(_counter) % 4}")
+    argv = [command, *(t.replace("{out}", out) for t in tokens)]
+    with cheap_everything():
+        code, _, err = run_captured(argv)
+    check_outcome(argv, code, err)
+
+
+EVERY_BASES = [
+    ["simulate", "--config", str(_OSC), "--omega", "0.5", "--periods", "3",
+     "--steps-per-period", "64", "--out", "{out}", "--force"],
+    ["simulate", "--preset", "table1", "--set", "f0=0", "--omega", "0.3", "--periods", "2",
+     "--steps-per-period", "64", "--transient", "1", "--out", "{out}", "--force"],
+    ["compare", "--config", str(_OSC), "--omega", "0.5", "--harmonics", "4",
+     "--steps-per-period", "64", "--out", "{out}", "--force"],
+    ["bifurcation", "--config", str(_OSC), "--param", "omega", "--from", "0.45", "--to", "0.5",
+     "--steps", "2", "--steps-per-period", "64", "--jobs", "1", "--out", "{out}", "--force"],
+    ["basins", "--config", str(_OSC), "--omega", "0.5", "--grid", "2x2", "--steps-per-period",
+     "64", "--jobs", "1", "--out", "{out}", "--force"],
+    ["plot", "{out}"],
+    ["check", "--config", str(_OSC)],
+]
+
+
+@EVERY
+@given(base=st.sampled_from(EVERY_BASES), edits=st.lists(
+    st.tuples(st.integers(0, 16), st.sampled_from(["insert", "replace", "delete"]),
+              every_token), max_size=3))
+def test_perturbed_command_lines_of_every_subcommand(base, edits):
+    argv = [a.replace("{out}", str(_WORK / f"q{next(_counter) % 4}")) for a in base]
+    for position, action, tok in edits:
+        if action == "insert":
+            argv.insert(position % (len(argv) + 1), tok)
+        elif argv:
+            i = position % len(argv)
+            if action == "replace":
+                argv[i] = tok
+            else:
+                del argv[i]
+    with cheap_everything():
+        code, _, err = run_captured(argv)
+    check_outcome(argv, code, err)
+
+
+@pytest.mark.parametrize("base", EVERY_BASES[:5], ids=lambda b: b[0])
+def test_every_subcommand_base_line_succeeds(base):
+    # guards against fuzzing only the error paths (and against the patches breaking runs)
+    argv = [a.replace("{out}", str(_WORK / f"ok-{base[0]}-{len(base)}")) for a in base]
+    with cheap_everything():
+        code, _, err = run_captured(argv)
+    assert code == 0, err
+    assert run_captured(["plot", argv[argv.index("--out") + 1]])[0] == 0

@@ -183,6 +183,10 @@ def test_simulate_blow_up_is_exit_3_and_keeps_the_finished_periods(tmp_path, cap
     assert manifest["status"] == "failed" and "blew up" in manifest["error"]
     assert not list(out.glob(".*.tmp"))  # no half-written file
     assert "kept" in stdout
+    ds = read_netcdf(out / "timeseries.nc")  # the finished part as a dataset too
+    assert ds.attrs["status"] == "failed" and "blew up" in ds.attrs["error"]
+    assert np.array_equal(ds["poincare_x"].values[0], poi["x1"])
+    assert np.array_equal(ds["tau"].values, col["tau"])
 
 
 def test_compare_gear_pair(tmp_path, capsys):

@@ -60,3 +60,33 @@ def require(condition: bool, name: str, rule: str, value: object) -> None:
     """Raise :class:`ConfigError` naming ``name``, ``rule`` and ``value`` unless ``condition``."""
     if not condition:
         raise ConfigError(f"{name}: must be {rule} (got {value!r})")
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT, i.e. Ctrl-C, or SIGTERM).
+
+    A :class:`KeyboardInterrupt`, so everything that cleans up on Ctrl-C also does on SIGTERM;
+    the CLI exits with status ``128 + signum`` (130 for SIGINT, 143 for SIGTERM) and one line
+    on stderr. ``message`` says what was kept (e.g. the finished chunks of a sweep).
+    """
+
+    def __init__(self, message: str = "interrupted", *, signum: int = 2) -> None:
+        self.signum = int(signum)
+        super().__init__(message)
+
+
+def interrupt_cause(exc: BaseException) -> KeyboardInterrupt | None:
+    """The interrupt hidden in ``exc``, if any.
+
+    A signal handler that raises while a compiled (numba) function is running makes CPython
+    report ``SystemError: ... returned a result with an exception set`` with the interrupt as
+    its cause; callers that stop cleanly on Ctrl-C/SIGTERM unwrap it with this.
+    """
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None

@@ -42,7 +42,7 @@ import numpy as np
 from geardyn.analysis.bifurcation import state_scales
 from geardyn.analysis.classify import ClassifyOptions, Motion, classify, motion_scale
 from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
-from geardyn.errors import require
+from geardyn.errors import NumericalError, require
 from geardyn.model.system import System
 
 #: Newmark steps aimed at per chunk of rows (~0.3 s on one core)
@@ -162,7 +162,13 @@ def compute_rows(chunk: BasinChunk) -> list[Cell]:
     for j in chunk.rows:
         for i in range(len(plan.x_values)):
             x0, v0 = plan.initial(j, i)
-            rec = record_attractor(plan.system, plan.W, x0, v0, plan.settings)
+            try:
+                rec = record_attractor(plan.system, plan.W, x0, v0, plan.settings)
+            except NumericalError as exc:  # say which cell of the grid failed
+                raise NumericalError(
+                    f"basin cell row {j + 1}, column {i + 1} (x{plan.dof + 1}(0) = "
+                    f"{plan.x_values[i]:.6g}, x{plan.dof + 1}'(0) = {plan.v_values[j]:.6g}): "
+                    f"{exc}") from None
             x, v = rec.final_state
             out.append(Cell(row=j, col=i, q=rec.poincare_q.copy(), dq=rec.poincare_dq.copy(),
                             x_poincare=rec.x_poincare[plan.dof, 1:].copy(),
@@ -483,44 +489,62 @@ def basins(system: System, W: float, *, grid: tuple[int, int] = (41, 41),
 def basins_figure(result: BasinResult, *, x_label: str | None = None,
                   v_label: str | None = None, title: str | None = None) -> Any:
     """Coloured map of the attractor ids with the harmonic-balance solutions on top."""
+    plan = result.plan
+    return draw_basins(result.ids, plan.x_values, plan.v_values,
+                       x_eq=plan.x_eq[plan.dof], dof=plan.dof,  # type: ignore[index]
+                       attractors=[(a.id, a.label, a.cells, a.x, a.v) for a in result.attractors],
+                       hb=[(m.x, m.v, m.stable) for m in result.hb],
+                       x_label=x_label, v_label=v_label, title=title)
+
+
+def draw_basins(ids: np.ndarray, x_values: Sequence[float], v_values: Sequence[float], *,
+                x_eq: float, dof: int, attractors: Sequence[tuple], hb: Sequence[tuple],
+                x_label: str | None = None, v_label: str | None = None,
+                title: str | None = None) -> Any:
+    """The figure of :func:`basins_figure` from plain data (what ``basins.csv``,
+    ``basins.nc`` and ``attractors.json`` hold): the id grid, the grid values, the varied
+    DOF's equilibrium ``x_eq``, the attractors ``(id, label, cells, x, v)`` and the HB
+    markers ``(x, v, stable)``."""
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
-    plan = result.plan
     fig = Figure(figsize=(7.5, 6.0), layout="constrained")
     ax = fig.subplots()
-    n = max(1, len(result.attractors))
+    ids = np.asarray(ids)
+    n = max(1, len(attractors))
     base = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
             "tab:pink", "tab:gray", "tab:olive", "tab:cyan"]
     colors = [base[k % len(base)] for k in range(n)]
     cmap = ListedColormap(colors)
     norm = BoundaryNorm(np.arange(0.5, n + 1.5), n)
-    xs, vs = np.array(plan.x_values), np.array(plan.v_values)
+    xs, vs = np.array(x_values, dtype=float), np.array(v_values, dtype=float)
 
     def edges(a: np.ndarray) -> tuple[float, float]:
         h = (a[-1] - a[0]) / (2 * max(1, a.size - 1)) if a.size > 1 else 0.5
         return float(a[0] - h), float(a[-1] + h)
 
-    ax.imshow(result.ids, origin="lower", cmap=cmap, norm=norm, aspect="auto",
+    ax.imshow(ids, origin="lower", cmap=cmap, norm=norm, aspect="auto",
               extent=(*edges(xs), *edges(vs)), interpolation="nearest")
-    handles = [Patch(color=colors[a.id - 1], label=f"A{a.id}: {a.label} "
-                     f"({100 * a.cells / result.ids.size:.0f}%)") for a in result.attractors]
-    for a in result.attractors:  # the attractors themselves, in the same coordinates
-        ax.plot(a.x, a.v, "o", ms=3, mfc=colors[a.id - 1], mec="k", mew=0.4)
-    for m in result.hb:
+    handles = [Patch(color=colors[aid - 1], label=f"A{aid}: {label} "
+                     f"({100 * cells / ids.size:.0f}%)")
+               for aid, label, cells, _, _ in attractors]
+    for aid, _, _, x, v in attractors:  # the attractors themselves, in the same coordinates
+        ax.plot(np.asarray(x, dtype=float), np.asarray(v, dtype=float), "o", ms=3,
+                mfc=colors[aid - 1], mec="k", mew=0.4)
+    for x, v, stable in hb:
         style = dict(marker="*", ms=11, ls="none", mec="k", mew=0.8)
-        ax.plot(m.x, m.v, mfc="w" if not m.stable else "k", **style)
+        ax.plot(np.asarray(x, dtype=float), np.asarray(v, dtype=float),
+                mfc="w" if not stable else "k", **style)
     from matplotlib.lines import Line2D
 
     for stable, face, text in ((True, "k", "HB, stable"), (False, "w", "HB, unstable")):
-        if any(m.stable == stable for m in result.hb):
+        if any(bool(m[2]) == stable for m in hb):
             handles.append(Line2D([], [], marker="*", ls="none", mfc=face, mec="k", ms=10,
                                   label=text))
-    xe = plan.x_eq[plan.dof]  # type: ignore[index]
-    ax.plot([xe], [0.0], "+", color="k", ms=10, mew=1.5)
-    ax.set_xlabel(x_label or f"x{plan.dof + 1}(0) [dimensionless]")
-    ax.set_ylabel(v_label or f"x{plan.dof + 1}'(0) [dimensionless]")
+    ax.plot([float(x_eq)], [0.0], "+", color="k", ms=10, mew=1.5)
+    ax.set_xlabel(x_label or f"x{dof + 1}(0) [dimensionless]")
+    ax.set_ylabel(v_label or f"x{dof + 1}'(0) [dimensionless]")
     ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.85)
     if title:
         ax.set_title(title, fontsize="medium")
@@ -562,5 +586,5 @@ def basins_dataset(result: BasinResult, *, attrs: Mapping[str, Any] | None = Non
 
 
 __all__ = ["Attractor", "BasinPlan", "BasinResult", "Cell", "HBMarker", "basins",
-           "basins_dataset", "basins_figure", "default_ranges", "hb_solutions",
+           "basins_dataset", "basins_figure", "draw_basins", "default_ranges", "hb_solutions",
            "identify_attractors", "run_basins", "same_attractor"]

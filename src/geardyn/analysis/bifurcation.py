@@ -40,7 +40,7 @@ import numpy as np
 
 from geardyn.analysis.classify import MOTIONS, ClassifyOptions, Motion, classify
 from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
-from geardyn.errors import ConfigError, require
+from geardyn.errors import ConfigError, NumericalError, require
 from geardyn.model.system import System
 
 MODES = ("fresh", "up", "down")
@@ -408,8 +408,12 @@ def compute_chunk(task: ChunkTask) -> list[PointResult]:
                 x0, v0 = task.state
             else:
                 x0, v0 = initial_state(system, W, r, plan.seed, plan.spread)
-            out.append(compute_point(system, W, x0, v0, i, value, r, plan.settings,
-                                     plan.classify))
+            try:
+                out.append(compute_point(system, W, x0, v0, i, value, r, plan.settings,
+                                         plan.classify))
+            except NumericalError as exc:  # say which point of the sweep failed
+                raise NumericalError(f"bifurcation point {plan.name} = {value:.6g} (run {r}, "
+                                     f"from x0 = {np.asarray(x0).tolist()}): {exc}") from None
     return out
 
 
@@ -678,20 +682,33 @@ def bifurcation(
 def bifurcation_figure(result: BifurcationResult, *, q_label: str | None = None,
                        dte_scale: float | None = None, title: str | None = None) -> Any:
     """Poincare ``q`` against the parameter, coloured by motion class (seed Figs. 5a-7a)."""
+    cols = result.poincare_columns()
+    return draw_bifurcation(cols["param"], cols["q"], [p.motion.motion for p in result.points],
+                            x_label=result.plan.spec.label, q_label=q_label,
+                            dte_scale=dte_scale, title=title)
+
+
+def draw_bifurcation(param: Sequence[float], q: Sequence[float], motions: Sequence[str], *,
+                     x_label: str, q_label: str | None = None, dte_scale: float | None = None,
+                     title: str | None = None) -> Any:
+    """The figure of :func:`bifurcation_figure` from plain data (what ``poincare.csv`` and
+    ``motion.csv`` hold): ``param``, ``q`` per Poincare point and ``motions`` per
+    (value, run), each with ``len(q) / len(motions)`` consecutive points."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8.0, 5.0), layout="constrained")
     ax = fig.subplots()
-    cols = result.poincare_columns()
-    P = result.plan.settings.record
-    motions = np.repeat([p.motion.motion for p in result.points], P)
+    param, q = np.asarray(param, dtype=float), np.asarray(q, dtype=float)
+    P = q.size // max(1, len(motions))
+    per_point = np.array(list(motions), dtype=object)
+    motion_of = np.repeat(per_point, P)
     for motion in MOTIONS:
-        sel = motions == motion
-        n = len({(p.index, p.run) for p in result.points if p.motion.motion == motion})
+        sel = motion_of == motion
+        n = int(np.sum(per_point == motion))
         if np.any(sel):
-            ax.scatter(cols["param"][sel], cols["q"][sel], s=1.5, lw=0, c=MOTION_COLORS[motion],
+            ax.scatter(param[sel], q[sel], s=1.5, lw=0, c=MOTION_COLORS[motion],
                        label=f"{motion} ({n})", rasterized=True)
-    ax.set_xlabel(result.plan.spec.label)
+    ax.set_xlabel(x_label)
     ax.set_ylabel(q_label or "q at tau = k T (Poincare section) [dimensionless]")
     ax.grid(True, alpha=0.3)
     if ax.collections:
@@ -780,5 +797,5 @@ def bifurcation_dataset(result: BifurcationResult, *, attrs: Mapping[str, Any] |
 
 __all__ = ["MODES", "BifurcationResult", "ChunkTask", "GearParameter", "PointResult",
            "SweepPlan", "SystemParameter", "bifurcation", "bifurcation_dataset",
-           "bifurcation_figure", "compute_chunk", "initial_state", "merge_ranges",
-           "parameter", "run_sweep", "state_scales"]
+           "bifurcation_figure", "compute_chunk", "draw_bifurcation", "initial_state",
+           "merge_ranges", "parameter", "run_sweep", "state_scales"]

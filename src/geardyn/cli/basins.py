@@ -13,7 +13,9 @@ from geardyn.cli.bifurcation import (
     add_executor_options,
     add_record_options,
     classify_options,
+    closing,
     executor,
+    interruption,
     numerical,
     record_settings,
 )
@@ -93,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     from geardyn.analysis.basins import BasinPlan, default_ranges
 
     problem = common.resolve_problem(args)
+    common.warn_risky(problem, harmonic_balance=not args.no_hb)
     omega = float(args.omega)
     W = problem.base_frequency(omega)
     if not (math.isfinite(W) and W > 0):
@@ -112,18 +115,18 @@ def run(args: argparse.Namespace) -> int:
     identity = {"basins": plan.identity(), "omega": omega, "hb": not args.no_hb,
                 "preset": problem.preset, "problem": problem.document}
     ex = executor(args)
-    try:
+    with closing(ex):
         out = common.open_output(args, NAME, identity)
         return _compute(args, problem, plan, omega, ex, out)
-    finally:
-        ex.close()
 
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex: Any,
              out: Any) -> int:
     import numpy as np
 
+    from geardyn import __version__
     from geardyn.analysis.basins import basins_dataset, basins_figure, run_basins
+    from geardyn.io.store import command_line
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 
@@ -133,7 +136,7 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex
     t0 = time.perf_counter()
     with out.guard():
         out.update(executor=ex.describe(), chunks={"dir": "chunks", "done": 0, "total": total})
-        with numerical(f"basins at omega={omega:g}"), \
+        with interruption(out, store, total), numerical(f"basins at omega={omega:g}"), \
                 Progress(total, "basins", enabled=args.progress) as bar:
             result = run_basins(plan, executor=ex, store=store, progress=bar, on_chunk=ticker,
                                 hb=not args.no_hb, n_harmonics=problem.n_harmonics,
@@ -142,19 +145,23 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex
         summary = {"omega": omega, **result.summary(), "omega_meaning": problem.omega_meaning()}
         out.write_json("attractors.json", summary)
         out.write_text("config.toml", problem.to_toml())
-        meta = {"omega": omega, "parameters": problem.parameters(),
-                "solver": problem.solver_settings(), "config_toml": problem.to_toml()}
-        out.write_netcdf("basins.nc", basins_dataset(result, attrs=meta))
         dof = plan.dof + 1
         name = "rb1 theta1 / bc" if problem.is_gear_pair and dof == 1 else (
             "rb2 theta2 / bc" if problem.is_gear_pair and dof == 2 else f"x{dof}")
         s = plan.settings
         title = (f"{'preset ' + problem.preset if problem.preset else problem.model}: basins "
                  f"at omega = {omega:g} (W = {plan.W:.6g}); {s.transient} + {s.record} periods")
-        out.write_figure("basins.png", basins_figure(
-            result, x_label=f"x{dof}(0) = {name} at tau = 0 [dimensionless]"
-            if problem.is_gear_pair else None,
-            v_label=f"x{dof}'(0) = d x{dof}/d tau at tau = 0 [dimensionless]", title=title))
+        figure = {"x_label": f"x{dof}(0) = {name} at tau = 0 [dimensionless]"
+                  if problem.is_gear_pair else None,
+                  "v_label": f"x{dof}'(0) = d x{dof}/d tau at tau = 0 [dimensionless]",
+                  "title": title}
+        meta = {"omega": omega, "geardyn_version": __version__,
+                "command_line": command_line(args.argv), "hb": not args.no_hb,
+                "match_tol": plan.match_tol, "parameters": problem.parameters(),
+                "solver": problem.solver_settings(), "config_toml": problem.to_toml(),
+                "figure": figure}
+        out.write_netcdf("basins.nc", basins_dataset(result, attrs=meta))
+        out.write_figure("basins.png", basins_figure(result, **figure))
         out.complete(attractors=len(result.attractors), computed_chunks=ticker.computed,
                      wall_time=time.perf_counter() - t0)
     print(f"basins: omega = {omega:g} (W = {plan.W:.6g}), grid {len(plan.x_values)} x "
@@ -169,3 +176,36 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex
               f" (|mu| = {m.max_multiplier:.4g}), x = {np.round(m.x, 6).tolist()}")
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
+
+
+def replot(directory) -> list:
+    """Redraw ``basins.png`` from ``basins.csv`` (the attractor of every cell), the grid and
+    figure settings in ``basins.nc`` and the attractors in ``attractors.json``: nothing
+    re-integrated."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from geardyn.analysis.basins import draw_basins
+    from geardyn.io.store import read_csv, write_figure
+
+    d = Path(directory)
+    summary = json.loads((d / "attractors.json").read_text(encoding="utf-8"))
+    cells = read_csv(d / "basins.csv")
+    rows, cols = summary["grid"]
+    ids = np.zeros((rows, cols), dtype=np.int64)
+    for r, c, a in zip(cells["row"], cells["col"], cells["attractor"], strict=True):
+        ids[int(r), int(c)] = int(a)
+    from geardyn.io.store import read_netcdf
+
+    ds = read_netcdf(d / "basins.nc")
+    figure = common.saved_attr(d / "basins.nc", "figure")
+    dof = int(summary["dof"]) - 1
+    fig = draw_basins(
+        ids, ds["x0"].values, ds["v0"].values, x_eq=summary["x_equilibrium"][dof], dof=dof,
+        attractors=[(a["id"], a["label"], a["cells"], a["poincare_x"], a["poincare_v"])
+                    for a in summary["attractors"]],
+        hb=[(m["poincare_x"], m["poincare_v"], m["stable"]) for m in summary["hb"]],
+        **figure)
+    return [write_figure(d / "basins.png", fig)]

@@ -143,6 +143,49 @@ def numerical(where: str):  # noqa: ANN201 - a context manager
     return guard()
 
 
+def closing(ex: Any):  # noqa: ANN201 - a context manager
+    """Close the executor ``ex`` after the block; abort it (terminate its workers at once) if
+    the block was interrupted (Ctrl-C, SIGTERM)."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def guard():
+        try:
+            yield ex
+        except KeyboardInterrupt:
+            getattr(ex, "abort", ex.close)()
+            raise
+        finally:
+            ex.close()
+
+    return guard()
+
+
+def interruption(out: Any, store: Any, total: int):  # noqa: ANN201 - a context manager
+    """Turn Ctrl-C / SIGTERM during a sweep into :class:`~geardyn.errors.Interrupted` saying
+    how many chunks are saved (every saved chunk is whole: a rerun resumes from them)."""
+    import contextlib
+    import signal
+
+    from geardyn.errors import Interrupted
+
+    @contextlib.contextmanager
+    def guard():
+        try:
+            yield
+        except KeyboardInterrupt as exc:
+            signum = int(getattr(exc, "signum", signal.SIGINT))
+            try:
+                saved = len(store.keys())
+            except OSError:
+                saved = "?"
+            raise Interrupted(f"interrupted ({signal.Signals(signum).name}): {saved} of "
+                              f"{total} chunks saved in {out.path / 'chunks'}; rerun the same "
+                              f"command to resume", signum=signum) from None
+
+    return guard()
+
+
 # -- the subcommand ------------------------------------------------------------------------------
 
 
@@ -189,6 +232,7 @@ def run(args: argparse.Namespace) -> int:
     from geardyn.analysis.bifurcation import SweepPlan, parameter
 
     problem = common.resolve_problem(args)
+    common.warn_risky(problem, harmonic_balance=False)
     if args.seed < 0:
         raise common.UsageError(f"--seed: must be an integer >= 0 (got {args.seed})")
     if args.spread < 0:
@@ -207,15 +251,15 @@ def run(args: argparse.Namespace) -> int:
                      classify=classify_options(args), values_per_chunk=args.chunk_size)
     identity = {"sweep": plan.identity(), "preset": problem.preset, "problem": problem.document}
     ex = executor(args)
-    try:
+    with closing(ex):
         out = common.open_output(args, NAME, identity)
         return _compute(args, problem, plan, ex, out)
-    finally:
-        ex.close()
 
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: Any) -> int:
+    from geardyn import __version__
     from geardyn.analysis.bifurcation import bifurcation_dataset, bifurcation_figure, run_sweep
+    from geardyn.io.store import command_line
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 
@@ -225,7 +269,7 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: An
     t0 = time.perf_counter()
     with out.guard():
         out.update(executor=ex.describe(), chunks={"dir": "chunks", "done": 0, "total": total})
-        with numerical(f"bifurcation in {plan.name}"), \
+        with interruption(out, store, total), numerical(f"bifurcation in {plan.name}"), \
                 Progress(total, f"bifurcation {plan.name}", enabled=args.progress) as bar:
             result = run_sweep(plan, executor=ex, store=store, progress=bar, on_chunk=ticker)
         out.write_csv("poincare.csv", result.poincare_columns())
@@ -233,16 +277,19 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: An
         out.write_json("regimes.json", result.regimes())
         out.write_text("regimes.txt", result.summary())
         out.write_text("config.toml", problem.to_toml())
-        meta = {"parameters": problem.parameters(), "solver": problem.solver_settings(),
-                "config_toml": problem.to_toml()}
-        out.write_netcdf("bifurcation.nc", bifurcation_dataset(result, attrs=meta))
         gear = problem.gear
         q_label = ("q = x1 - x2 at tau = k T (Poincare section) [dimensionless]"
                    if gear is not None else
                    "q = w . x of element 1 at tau = k T (Poincare section) [dimensionless]")
+        figure = {"x_label": plan.spec.label, "q_label": q_label,
+                  "dte_scale": gear.dte_scale if gear is not None else None,
+                  "title": _title(problem, plan)}
+        meta = {"geardyn_version": __version__, "command_line": command_line(args.argv),
+                "parameters": problem.parameters(), "solver": problem.solver_settings(),
+                "config_toml": problem.to_toml(), "figure": figure}
+        out.write_netcdf("bifurcation.nc", bifurcation_dataset(result, attrs=meta))
         out.write_figure("bifurcation.png", bifurcation_figure(
-            result, q_label=q_label, dte_scale=gear.dte_scale if gear is not None else None,
-            title=_title(problem, plan)))
+            result, q_label=q_label, dte_scale=figure["dte_scale"], title=figure["title"]))
         counts = result.counts()
         out.complete(points=len(result.points), counts=counts,
                      computed_chunks=ticker.computed, resumed_chunks=total - ticker.computed,
@@ -265,3 +312,21 @@ def _title(problem: Any, plan: Any) -> str:
     return (f"{head}: Poincare section against {spec.name}{fixed}\n{plan.mode} sweep, "
             f"{plan.runs} run(s) per value, {s.transient} transient + {s.record} recorded "
             f"base periods")
+
+
+def replot(directory) -> list:
+    """Redraw ``bifurcation.png`` from ``poincare.csv``, ``motion.csv`` and the figure
+    settings saved in ``bifurcation.nc``: nothing re-integrated."""
+    from pathlib import Path
+
+    from geardyn.analysis.bifurcation import draw_bifurcation
+    from geardyn.io.store import read_csv, write_figure
+
+    d = Path(directory)
+    points = common.float_columns(read_csv(d / "poincare.csv"), ["param", "q"])
+    motions = read_csv(d / "motion.csv")["motion"]
+    figure = common.saved_attr(d / "bifurcation.nc", "figure")
+    fig = draw_bifurcation(points["param"], points["q"], motions, x_label=figure["x_label"],
+                           q_label=figure["q_label"], dte_scale=figure["dte_scale"],
+                           title=figure["title"])
+    return [write_figure(d / "bifurcation.png", fig)]

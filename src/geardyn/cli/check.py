@@ -34,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     problem = common.resolve_problem(args, config=args.config_file)
+    common.warn_risky(problem)
     print(problem.describe())
     print(f"OK: valid {'gear pair' if problem.is_gear_pair else 'system'}")
     return 0

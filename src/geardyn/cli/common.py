@@ -150,3 +150,117 @@ def open_output(args: argparse.Namespace, command: str,
 
     return OutputFolder(args.out, command=command, arguments=getattr(args, "argv", []),
                         parameters=parameters, force=args.force).prepare()
+
+
+# -- redrawing from a run folder (geardyn plot) ---------------------------------------------------
+
+
+def saved_problem(directory: Any) -> Problem:
+    """The :class:`~geardyn.io.config.Problem` of a run folder: its ``config.toml`` with the
+    preset named in ``run.json`` (titles name it)."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from geardyn.io.config import resolve
+
+    d = Path(directory)
+    manifest = json.loads((d / "run.json").read_text(encoding="utf-8"))
+    preset = (manifest.get("parameters") or {}).get("preset")
+    return dataclasses.replace(resolve(config=str(d / "config.toml")), preset=preset)
+
+
+def float_columns(columns: Mapping[str, list[str]], names: Any = None) -> dict[str, Any]:
+    """Text columns of :func:`geardyn.io.store.read_csv` as float arrays (exact)."""
+    import numpy as np
+
+    return {k: np.array([float(c) for c in columns[k]], dtype=float)
+            for k in (columns if names is None else names)}
+
+
+def saved_attr(path: Any, name: str) -> Any:
+    """Attribute ``name`` of a saved netCDF dataset, JSON-decoded (figure settings etc.)."""
+    import json
+
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="scipy") as ds:
+        value = ds.attrs[name]
+    return json.loads(value) if isinstance(value, str) else value
+
+
+# -- warnings for risky settings -----------------------------------------------------------------
+
+#: harmonics of the mesh frequency below which a gear pair's mesh is poorly resolved
+MIN_MESH_HARMONICS = 3
+
+
+class RiskWarning(UserWarning):
+    """A setting that runs but may give a misleading answer (one ``geardyn: warning:`` line)."""
+
+
+def risk_messages(problem: Problem, *, harmonic_balance: bool = True) -> list[str]:
+    """The warnings :func:`warn_risky` issues for ``problem``, as text.
+
+    * an undamped system (``C = 0``): no motion is attracting, a time integration never
+      settles and the Floquet stability of a periodic solution is marginal at best;
+    * (``harmonic_balance``) too few harmonics for the mesh (gear pair: fewer than
+      :data:`MIN_MESH_HARMONICS` harmonics of the mesh frequency ``z1 omega``, which is
+      harmonic ``mesh_harmonic`` of ``W``) or for the highest excitation harmonic of a
+      generic system;
+    * (``harmonic_balance``, method ``aft``) too few AFT samples for the harmonics: fewer than
+      ``8 N + 2`` per period (the default rule; the dead zone's kinks alias below it).
+
+    Settings that cannot work at all (``aft_samples < 2 N + 1``) are errors, not warnings:
+    see :func:`check_solver`.
+    """
+    import numpy as np
+
+    messages = []
+    system = problem.system
+    if not np.any(np.asarray(system.damping) != 0.0):
+        what = ("ct1 = ct2 = cm = 0" if problem.is_gear_pair else "damping matrix C = 0")
+        messages.append(f"damping: the system is undamped ({what}): no steady state attracts, "
+                        f"time integrations do not settle and stability is marginal")
+    if harmonic_balance:
+        basis = problem.basis()
+        N, m = basis.n_harmonics, basis.subharmonic
+        if problem.gear is not None:
+            h = problem.gear.mesh_harmonic
+            if N < MIN_MESH_HARMONICS * h * m:
+                messages.append(
+                    f"harmonics: {N} harmonics hold only {N / (h * m):.3g} harmonic(s) of the "
+                    f"mesh frequency (the mesh is harmonic {h} of W{'/' + str(m) if m > 1 else ''}"
+                    f"); use --harmonics {MIN_MESH_HARMONICS * h * m} or more (default "
+                    f"{15 * h * m})")
+        else:
+            top = system.max_harmonic()
+            if top and N < top * m:
+                messages.append(f"harmonics: {N} harmonics cannot represent excitation "
+                                f"harmonic {top} of W; use --harmonics {top * m} or more")
+        if problem.solver.method == "aft" and problem.solver.aft_samples is not None:
+            need = 8 * N + 2
+            if problem.solver.aft_samples < need:
+                messages.append(f"solver.aft_samples: {problem.solver.aft_samples} AFT samples "
+                                f"per period are too few for {N} harmonics (the dead zone's "
+                                f"kinks alias below {need}); leave it unset for the default")
+    return messages
+
+
+def check_solver(problem: Problem) -> None:
+    """Reject solver settings that cannot work (before any output is written)."""
+    s = problem.solver
+    N = problem.n_harmonics
+    if s.method == "aft" and s.aft_samples is not None and s.aft_samples < 2 * N + 1:
+        raise UsageError(f"solver.aft_samples: must be >= 2*harmonics+1 = {2 * N + 1} for "
+                         f"{N} harmonics (got {s.aft_samples})")
+
+
+def warn_risky(problem: Problem, *, harmonic_balance: bool = True) -> None:
+    """Issue each of :func:`risk_messages` as a :class:`RiskWarning` (one stderr line each)."""
+    import warnings
+
+    if harmonic_balance:
+        check_solver(problem)
+    for message in risk_messages(problem, harmonic_balance=harmonic_balance):
+        warnings.warn(message, RiskWarning, stacklevel=2)

@@ -26,6 +26,8 @@ period and write to --out DIR:
                 steps per period, harmonics, impact regimes, every parameter
   compare.csv   both waveforms on the Newmark grid: tau, then each column of
                 waveform.csv as NAME_ihbm and NAME_newmark
+  compare.nc    all of it as a netCDF (xarray) dataset: the waveforms, every parameter,
+                option and result of compare.json, the geardyn version and the command line
   config.toml   the resolved input;  run.json  the run manifest
 Both timings run with BLAS pinned to one thread, after a warm-up that compiles the kernels
 (compile time excluded). --omega is dimensionless: w1/w0 for a gear pair (W = z1 omega with
@@ -74,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from geardyn.cli.solve import MAX_FREQUENCY
 
     problem = common.resolve_problem(args)
+    common.warn_risky(problem)
     omega = float(args.omega)
     W = problem.base_frequency(omega)
     if not (math.isfinite(W) and W > 0):
@@ -234,6 +237,13 @@ def run(args: argparse.Namespace) -> int:
         if problem.gear is not None:
             record["mesh_harmonic"] = problem.gear.mesh_harmonic
             record["dimensionless"] = problem.gear.pair.dimensionless()
+        title = (f"{frequency_line(problem, omega)}; {parameter_line(problem)}\n"
+                 f"IHBM {basis.n_harmonics} harmonics ({t_hb * 1e3:.3g} ms) vs Newmark "
+                 f"{nsp} steps/period from rest, settled in {ss.periods} periods "
+                 f"({t_nm * 1e3:.3g} ms); max difference {overall:.2e} of peak-to-peak")
+        top = problem.gear.mesh_harmonic if problem.gear else system.max_harmonic()
+        circles = min(max(48, 16 * top * m), 480)  # about 16 per fastest excitation cycle
+        record["figure"] = {"title": title, "circles": circles}  # what plot needs to redraw
         out.write_json("compare.json", record)
         both = {"tau": tau}
         for key in hb:
@@ -242,12 +252,8 @@ def run(args: argparse.Namespace) -> int:
                 both[f"{key}_newmark"] = nm[key]
         out.write_csv("compare.csv", both)
         out.write_text("config.toml", problem.to_toml())
-        title = (f"{frequency_line(problem, omega)}; {parameter_line(problem)}\n"
-                 f"IHBM {basis.n_harmonics} harmonics ({t_hb * 1e3:.3g} ms) vs Newmark "
-                 f"{nsp} steps/period from rest, settled in {ss.periods} periods "
-                 f"({t_nm * 1e3:.3g} ms); max difference {overall:.2e} of peak-to-peak")
-        top = problem.gear.mesh_harmonic if problem.gear else system.max_harmonic()
-        circles = min(max(48, 16 * top * m), 480)  # about 16 per fastest excitation cycle
+        out.write_netcdf("compare.nc", comparison_dataset(
+            problem, both, record))
         out.write_figure("compare.png", comparison_figure(problem, hb, nm, title=title,
                                                           circles=circles))
         if not ss.converged:
@@ -271,3 +277,55 @@ def run(args: argparse.Namespace) -> int:
         print(f"  element {item['element']}: IHBM {item['ihbm']}, Newmark {item['newmark']}")
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
+
+
+def comparison_dataset(problem, both: dict, record: dict):  # noqa: ANN001, ANN201
+    """Self-describing :class:`xarray.Dataset` of a comparison (``compare.nc``): every column
+    of ``compare.csv`` over ``tau``, and ``compare.json`` (parameters, options, differences,
+    timings, version, command line) plus the figure settings as attributes."""
+    import xarray as xr
+
+    from geardyn.io.results import units
+    from geardyn.io.store import nc_attrs
+
+    u = units(problem)
+
+    def unit(key: str) -> str:
+        base = key.rsplit("_", 1)[0]
+        if base == "dte_m":
+            return "m"
+        return u.get(base.rstrip("0123456789"), "dimensionless")
+
+    data = {key: (("tau",), values, {"units": unit(key),
+                                     "long_name": key.replace("_ihbm", " (IHBM)")
+                                     .replace("_newmark", " (Newmark from rest)")})
+            for key, values in both.items() if key != "tau"}
+    coords = {"tau": ("tau", both["tau"], {"long_name": "dimensionless time",
+                                           "units": u["tau"]})}
+    attrs = {"title": "geardyn comparison: IHBM steady state vs Newmark from rest",
+             **record, "config_toml": problem.to_toml()}
+    return xr.Dataset(data, coords=coords, attrs=nc_attrs(attrs))
+
+
+def replot(directory) -> list:
+    """Redraw ``compare.png`` from the folder's ``config.toml``, ``compare.csv`` and the
+    figure settings in ``compare.json``: nothing re-solved or re-integrated."""
+    import json
+    from pathlib import Path
+
+    from geardyn.io.results import comparison_figure
+    from geardyn.io.store import read_csv, write_figure
+
+    d = Path(directory)
+    problem = common.saved_problem(d)
+    cols = common.float_columns(read_csv(d / "compare.csv"))
+    figure = json.loads((d / "compare.json").read_text(encoding="utf-8"))["figure"]
+    hb, nm = {"tau": cols["tau"]}, {"tau": cols["tau"]}
+    for key, values in cols.items():
+        if key.endswith("_ihbm"):
+            hb[key.removesuffix("_ihbm")] = values
+        elif key.endswith("_newmark"):
+            nm[key.removesuffix("_newmark")] = values
+    fig = comparison_figure(problem, hb, nm, title=figure["title"],
+                            circles=int(figure["circles"]))
+    return [write_figure(d / "compare.png", fig)]

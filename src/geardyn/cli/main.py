@@ -8,6 +8,8 @@ exit status with at most one line on stderr:
   contradictory options, invalid parameter): ``geardyn: error: ...``;
 * 3: numerical failure (:class:`~geardyn.errors.NumericalError`, e.g. no convergence):
   ``geardyn: numerical failure: ...`` with where and the residual; finished results are kept;
+* 130 / 143: interrupted by SIGINT (Ctrl-C) / SIGTERM: ``geardyn: error: interrupted ...``
+  with what was kept; a sweep (bifurcation, basins) resumes when rerun;
 * 1: anything unexpected: ``geardyn: internal error: ...`` (``--debug`` shows the traceback).
 
 Subcommands live in one module each, listed in :data:`COMMANDS`. A subcommand module defines
@@ -25,16 +27,19 @@ imports every subcommand module.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 import traceback
 import warnings
 from collections.abc import Sequence
 from types import ModuleType
 
 from geardyn.cli.common import UsageError, add_debug_option
-from geardyn.errors import ConfigError, NumericalError
+from geardyn.errors import ConfigError, Interrupted, NumericalError, interrupt_cause
 
 #: subcommand modules, in ``--help`` order; adding a subcommand = adding its module here
 COMMANDS: tuple[str, ...] = (
@@ -46,6 +51,7 @@ COMMANDS: tuple[str, ...] = (
     "geardyn.cli.plot",
     "geardyn.cli.bifurcation",
     "geardyn.cli.basins",
+    "geardyn.cli.paper",
 )
 
 EXIT_OK = 0
@@ -103,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``geardyn`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     args_list = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     debug = "--debug" in args_list  # known even when parsing fails
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _signals_interrupt():
         warnings.showwarning = _show_warning
         try:
             parser = build_parser()
@@ -120,8 +126,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(EXIT_USAGE, "error", str(exc), debug)
         except NumericalError as exc:
             return _fail(EXIT_NUMERICAL, "numerical failure", str(exc), debug)
-        except KeyboardInterrupt:
-            return _fail(EXIT_INTERRUPTED, "error", "interrupted", debug)
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (Interrupted): 128 + signum
+            signum = int(getattr(exc, "signum", signal.SIGINT))
+            message = str(exc) or "interrupted"
+            if not isinstance(exc, Interrupted):
+                message = f"interrupted ({signal.Signals(signum).name})"
+            return _fail(128 + signum, "error", message, debug)
         except BrokenPipeError:
             # stdout closed by the reader (e.g. piped into head): results are on disk already
             try:
@@ -130,9 +140,40 @@ def main(argv: Sequence[str] | None = None) -> int:
                 pass
             return EXIT_OK
         except Exception as exc:
+            cause = interrupt_cause(exc)  # an interrupt raised inside a compiled kernel
+            if cause is not None:
+                signum = int(getattr(cause, "signum", signal.SIGINT))
+                return _fail(128 + signum, "error", str(cause) or "interrupted", debug)
             hint = "" if debug else " (run with --debug for the traceback)"
             return _fail(EXIT_INTERNAL, "internal error",
                          f"{type(exc).__name__}: {exc}{hint}", debug)
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    """SIGINT and SIGTERM raise :class:`~geardyn.errors.Interrupted` (once: a second signal
+    during the clean-up is ignored), so that both end a run cleanly: finished results stay,
+    the manifest says ``interrupted``, the exit status is ``128 + signum``. Only in the main
+    thread (elsewhere Python cannot install handlers); the previous handlers are restored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired = []
+
+    def handler(signum, frame):  # noqa: ANN001
+        if fired:
+            return
+        fired.append(signum)
+        raise Interrupted(f"interrupted ({signal.Signals(signum).name})", signum=signum)
+
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
 def entry() -> None:

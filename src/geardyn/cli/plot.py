@@ -1,8 +1,9 @@
 """``geardyn plot DIR``: redraw the figures of a finished (or partial) run from its saved data.
 
 The run's ``run.json`` names the command that made it; that command's module provides
-``replot(directory) -> list[Path]``, which reads only the files in ``DIR`` (CSV, JSON) and
-never recomputes.
+``replot(directory) -> list[Path]``, which reads only the files in ``DIR`` (CSV, JSON, the
+figure settings saved in the netCDF dataset) and never recomputes; the redrawn PNG is
+byte-identical to the original.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ NAME = "plot"
 HELP = "redraw the figures of a run folder from its saved data alone"
 DESCRIPTION = """\
 Redraw every figure of the output folder DIR of a geardyn run (solve, frc, simulate,
-compare, bifurcation, basins) from the data files it holds (CSV/JSON), without recomputing
-anything. The figures are overwritten atomically; their axes keep the units of the run."""
+compare, bifurcation, basins) from the data files it holds (CSV/JSON/netCDF), without
+recomputing anything: the same PNG, byte for byte. The figures are overwritten atomically;
+their axes keep the units of the run. A folder without the data (an unfinished run) is a
+usage error (exit status 2)."""
 
 EPILOG = common.parameter_help()
 

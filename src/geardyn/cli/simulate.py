@@ -32,7 +32,8 @@ mesh; W = z1 omega / lcm(z1, z2) with torque fluctuation); for a generic [system
 W itself. tau = w0 t; x, q, u, v = dx/dtau are dimensionless, dte_m = bc q is in metres.
 The start (default) is the static equilibrium under the mean loads, at rest.
 A blow-up (|x| > 1e12 or non-finite) ends with exit status 3 and the tau where it failed;
-the periods integrated before it are kept in poincare.csv and timeseries.csv."""
+the periods integrated before it are kept in poincare.csv, timeseries.csv and
+timeseries.nc (status 'failed', with the error)."""
 
 EPILOG = common.parameter_help()
 
@@ -228,6 +229,7 @@ def run(args: argparse.Namespace) -> int:
 
     # every input is validated before the output folder is touched
     problem = resolve(preset=args.preset, config=args.config, sets=args.sets)
+    common.warn_risky(problem, harmonic_balance=False)
     omega = float(args.omega)
     W = problem.base_frequency(omega)
     if not (math.isfinite(W) and W > 0):
@@ -300,8 +302,15 @@ def run(args: argparse.Namespace) -> int:
         out.write_csv("poincare.csv", poincare)
         out.write_csv("timeseries.csv", columns)
         out.write_text("config.toml", problem.to_toml())
+        provenance = {"command_line": command_line(args.argv), "omega": omega,
+                      "omega_base": W, "omega_mesh": problem.omega_mesh(omega),
+                      "omega_meaning": problem.omega_meaning(), **settings}
         if res.error is not None:
             kept = max(0, res.periods_done - transient)
+            out.write_netcdf("timeseries.nc", timeseries_dataset(
+                problem, columns, poincare,
+                attrs={**provenance, "status": "failed", "error": str(res.error),
+                       "periods_done": res.periods_done}))
             print(f"simulate: integration failed after {res.periods_done} of "
                   f"{transient + periods} base periods; kept {kept} recorded period(s): "
                   f"{len(pk)} Poincare rows, {tau.size} time samples in {out.path}")
@@ -321,16 +330,13 @@ def run(args: argparse.Namespace) -> int:
                  "work_unit": "time steps" if args.method == "newmark"
                  else "right-hand-side evaluations",
                  "last_poincare_distance": settle, **res.stats}
-        provenance = {"command_line": command_line(args.argv), "omega": omega,
-                      "omega_base": W, "omega_mesh": problem.omega_mesh(omega),
-                      "omega_meaning": problem.omega_meaning(), **settings,
-                      "elements": regimes, "statistics": stats}
+        provenance.update(status="complete", elements=regimes, statistics=stats)
         title = (f"{frequency_line(problem, omega)}; {parameter_line(problem)}\n"
                  f"{args.method}, {nsp} steps/period, periods {transient}..{transient + periods}"
                  f" (T = {res.period:.4g}), "
                  + ("every step recorded" if stride == 1 else f"every {stride}th step recorded"))
-        out.write_netcdf("timeseries.nc", timeseries_dataset(problem, columns, poincare,
-                                                             attrs=provenance))
+        out.write_netcdf("timeseries.nc", timeseries_dataset(
+            problem, columns, poincare, attrs={**provenance, "figure": {"title": title}}))
         out.write_figure("timeseries.png", timeseries_figure(problem, columns, poincare,
                                                              title=title))
         out.complete(steps=res.steps, wall_time_s=res.wall_time)
@@ -348,3 +354,24 @@ def run(args: argparse.Namespace) -> int:
               + (" (1T-periodic to this level)" if settle < 1e-6 else ""))
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
+
+
+def replot(directory) -> list:
+    """Redraw ``timeseries.png`` from the folder's ``config.toml``, ``timeseries.csv``,
+    ``poincare.csv`` and the title saved in ``timeseries.nc``: nothing re-integrated."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from geardyn.io.results import timeseries_figure
+    from geardyn.io.store import read_csv, write_figure
+
+    d = Path(directory)
+    problem = common.saved_problem(d)
+    columns = common.float_columns(read_csv(d / "timeseries.csv"))
+    raw = read_csv(d / "poincare.csv")
+    poincare = common.float_columns(raw, [k for k in raw if k != "period"])
+    poincare = {"period": np.array([int(c) for c in raw["period"]], dtype=np.int64), **poincare}
+    title = common.saved_attr(d / "timeseries.nc", "figure")["title"]
+    fig = timeseries_figure(problem, columns, poincare, title=title)
+    return [write_figure(d / "timeseries.png", fig)]

@@ -46,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     # every input is validated before the output folder is touched
     problem = common.resolve_problem(args, solver={"samples": args.samples})
+    common.warn_risky(problem)
     omega = float(args.omega)
     W = problem.base_frequency(omega)
     if not (math.isfinite(W) and W > 0):

@@ -31,6 +31,7 @@ MANIFEST = "run.json"
 STATUS_RUNNING = "running"
 STATUS_COMPLETE = "complete"
 STATUS_FAILED = "failed"
+STATUS_INTERRUPTED = "interrupted"
 
 
 class OutputError(ConfigError):
@@ -172,6 +173,24 @@ def _cell(value: Any) -> str:
 def write_csv(path: str | Path, columns: Mapping[str, Sequence[float]]) -> Path:
     """CSV file of equally long ``columns`` (see :func:`csv_text`)."""
     return write_text(path, csv_text(columns))
+
+
+def read_csv(path: str | Path) -> dict[str, list[str]]:
+    """The columns of a CSV file written by :func:`write_csv`, as text cells (header order).
+
+    ``float(cell)`` gives back the written float exactly (``repr`` precision); an empty cell
+    was ``None``. Raises ``ValueError`` for a file without a header or with ragged rows.
+    """
+    import csv
+
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise ValueError(f"{path}: empty CSV file")
+    header, body = rows[0], rows[1:]
+    if any(len(r) != len(header) for r in body):
+        raise ValueError(f"{path}: rows differ in length from the header")
+    return {name: [r[i] for r in body] for i, name in enumerate(header)}
 
 
 def write_figure(path: str | Path, figure: Any, *, dpi: int = 120) -> Path:
@@ -400,7 +419,8 @@ class OutputFolder:
 
     @contextlib.contextmanager
     def guard(self) -> Iterator[OutputFolder]:
-        """Mark the run ``failed`` in the manifest (with the error) if the block raises.
+        """Mark the run ``failed`` in the manifest (with the error) if the block raises
+        (``interrupted`` on Ctrl-C or SIGTERM).
 
         Files already written stay: whatever finished is kept. The exception propagates.
         """
@@ -410,7 +430,11 @@ class OutputFolder:
             details = {k: getattr(exc, k) for k in ("residual", "iterations", "where")
                        if hasattr(exc, k)}
             with contextlib.suppress(Exception):  # never mask the original error
-                self.fail(f"{type(exc).__name__}: {exc}", **details)
+                if isinstance(exc, KeyboardInterrupt):  # Ctrl-C / SIGTERM: resumable
+                    self.update(status=STATUS_INTERRUPTED, error=str(exc) or "interrupted",
+                                finished=_now())
+                else:
+                    self.fail(f"{type(exc).__name__}: {exc}", **details)
             raise
 
     def _write_manifest(self) -> None:

@@ -49,6 +49,8 @@ class Executor(Protocol):
 
     def close(self) -> None: ...
 
+    def abort(self) -> None: ...
+
     def describe(self) -> str: ...
 
 
@@ -91,8 +93,13 @@ def portable_error(exc: Exception) -> Exception:
 
 
 def _worker_init() -> None:
+    import signal
+
     for name in THREAD_VARIABLES:
         os.environ[name] = "1"
+    # Ctrl-C reaches the whole process group: the parent handles it (and stops the workers);
+    # a worker must not die of it with a traceback of its own on stderr
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def cpu_count() -> int:
@@ -130,6 +137,9 @@ class SerialExecutor:
     def close(self) -> None:
         pass
 
+    def abort(self) -> None:
+        pass
+
     def describe(self) -> str:
         return "serial (this process)"
 
@@ -164,6 +174,22 @@ class ProcessExecutor:
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self) -> None:
+        """Stop at once (after Ctrl-C or SIGTERM): cancel what is queued and terminate the
+        workers, whose unfinished tasks are lost (their chunks were not saved)."""
+        import contextlib
+
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            with contextlib.suppress(Exception):
+                proc.terminate()
+        for proc in processes:
+            with contextlib.suppress(Exception):
+                proc.join(5)
+        with contextlib.suppress(Exception):
+            self._pool.shutdown(wait=True)
 
     def describe(self) -> str:
         return f"local process pool, {self.workers} worker(s) ({self._method})"
@@ -217,6 +243,9 @@ class DaskExecutor:
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+    def abort(self) -> None:
+        self.close()  # the cancelled futures were released by cancel()
 
     def describe(self) -> str:
         return f"Dask cluster at {self.client.scheduler.address}, {self.workers} thread(s)"

@@ -1,0 +1,120 @@
+"""``geardyn paper``: reproduce the seed's Figs. 3-7 and its timing claim, with a report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from geardyn.cli import common
+
+NAME = "paper"
+HELP = "reproduce the seed paper (Figs. 3-7, timing) and write report.md/report.html"
+DESCRIPTION = """\
+Run every computation behind the seed's results and write to --out DIR:
+  fig3_waveform/, fig3_table1/  IHBM vs Newmark waveforms (geardyn compare), preset paper
+                                and Table 1 as printed
+  timing/                       IHBM vs Newmark time to the steady state at equal accuracy
+                                (timing.json, timing.csv, timing.png), against the seed's
+                                13.51 s vs 78.84 s
+  fig4_backlash/, fig4_table1/  amplitude-frequency curves with and without backlash
+                                (geardyn frc --compare-linear)
+  fig5a_c0/, fig6a_e0/, fig7a_f0/  Poincare bifurcation diagrams (geardyn bifurcation)
+  fig5b_c0/, fig6b_e0/, fig7b_f0/  three amplitude-frequency curves each (frc --family)
+  report.md, report.html        the choices made where the seed is silent, a claim-by-claim
+                                table with verdicts decided by stated rules, the timing,
+                                every figure (report.html embeds them: no network needed)
+  paper.json, logs/             the state of every stage, each stage's console output
+Each sub-folder is an ordinary geardyn run folder (CSV, netCDF, config.toml, run.json) that
+'geardyn plot' can redraw. Units: omega = w1/w0 (dimensionless), c0, e0, f0 dimensionless,
+amplitudes of q = x1 - x2 dimensionless, times in seconds. Progress is printed per stage; a
+rerun on the same DIR skips finished stages and resumes interrupted ones. A failed stage is
+reported (exit status 3) without stopping the others. --quick: coarse resolution (fewer
+values, periods, points; looser timing target), same model and operating points. The gear
+parameters of the presets used (paper, table1) are listed below."""
+
+EPILOG = common.parameter_help()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true",
+                        help="coarse version (well under a minute): fewer bifurcation values "
+                        "and periods, shorter curves, timing at error 1e-4 instead of 1e-6")
+    parser.add_argument("--jobs", metavar="J", type=common.positive_int,
+                        help="worker processes of the bifurcation stages (default: every "
+                        "core); results do not depend on it")
+    common.add_debug_option(parser)
+    common.add_output_options(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from geardyn.io.store import command_line
+    from geardyn.paper import PaperSettings, stages
+    from geardyn.paper.run import run_paper
+
+    settings = PaperSettings(quick=args.quick, jobs=args.jobs)
+    # the plan is the identity: a folder made by another plan is refused without --force
+    plan = [list(s.argv) for s in stages(PaperSettings(quick=args.quick))]
+    out = common.open_output(args, NAME, {"settings": settings.identity(), "stages": plan})
+    t0 = time.perf_counter()
+
+    def echo(text: str) -> None:
+        print(f"paper: {text}", file=sys.stderr, flush=True)
+
+    with out.guard():
+        state = run_paper(out.path, settings, force=args.force, echo=echo,
+                          command_line=command_line(args.argv))
+        for name in ("report.md", "report.html", "paper.json"):
+            out._record(name)
+        failed = [k for k, r in state["stages"].items() if r["exit"]]
+        out.update(status="complete" if not failed else "failed", failed_stages=failed,
+                   seconds=time.perf_counter() - t0)
+    print(f"paper: {len(state['stages'])} stages in {state['seconds']:.1f} s; "
+          f"{len(failed)} failed{': ' + ', '.join(failed) if failed else ''}")
+    print(f"  wrote {out.path}/report.md and report.html")
+    if failed:
+        from geardyn.errors import NumericalError
+
+        raise NumericalError(f"stage(s) {', '.join(failed)} failed; see {out.path}/logs/ (the "
+                             f"report and the other stages were written)")
+    return 0
+
+
+def replot(directory) -> list:
+    """Redraw every stage's figures from its data and rebuild the report."""
+    import importlib
+    import json
+    from pathlib import Path
+
+    from geardyn.paper import PaperSettings
+    from geardyn.paper.build import write_report
+    from geardyn.paper.run import STATE, sweep_figure, timing_figure
+
+    d = Path(directory)
+    state = json.loads((d / STATE).read_text())
+    settings = PaperSettings(quick=bool(state["settings"].get("quick")))
+    paths = []
+    for key in state["stages"]:
+        sub = d / key
+        if not (sub / "run.json").is_file():
+            continue
+        command = json.loads((sub / "run.json").read_text())["command"]
+        if command in ("paper-timing", "paper-sweep"):
+            import csv
+
+            from geardyn.io.store import write_figure
+
+            if command == "paper-timing":
+                data = json.loads((sub / "timing.json").read_text())
+                paths.append(write_figure(sub / "timing.png", timing_figure(data)))
+            else:
+                with open(sub / "sweep.csv", newline="") as fh:
+                    rows = list(csv.DictReader(fh))
+                cols = {k: [r[k] for r in rows] for k in rows[0]}
+                meta = json.loads((sub / "sweep.json").read_text())
+                paths.append(write_figure(sub / "sweep.png", sweep_figure(cols, meta)))
+            continue
+        module = importlib.import_module(f"geardyn.cli.{command}")
+        paths += module.replot(sub)
+    return paths + write_report(d, settings, state)
