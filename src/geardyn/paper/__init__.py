@@ -1,0 +1,150 @@
+"""Reproduce the seed paper end to end (``geardyn paper``): Figs. 3-7, the timing claim, and a
+report with the choices made and a claim-by-claim verdict.
+
+The pipeline is a list of :class:`Stage` runs of the ordinary subcommands (``compare``,
+``frc``, ``bifurcation``), each in its own sub-folder of the output, so every figure has its
+dataset, manifest and ``config.toml`` beside it and can be rerun or redrawn on its own
+(``geardyn plot DIR/fig5a_c0``). A rerun on the same folder resumes: finished stages are
+skipped, interrupted ``frc`` and ``bifurcation`` stages resume from their checkpoints. The
+timing stage (:mod:`geardyn.analysis.timing`) and the report (:mod:`geardyn.paper.report`,
+verdicts from :mod:`geardyn.paper.claims`) are computed from those outputs only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+#: the operating point of the bifurcation diagrams (the seed does not give one): torque
+#: fluctuation on, at the rotational frequency where the paper preset's subharmonic
+#: (period-2) resonance region begins; found by the scan in docs/reproduction.md
+BIF_OMEGA = 0.45
+BIF_F0 = 0.4
+#: the frequency range of the amplitude-frequency curves (omega = w1/w0; mesh W = 20 omega):
+#: both linear natural frequencies (4 and 7.48, omega 0.2 and 0.374) and the jumps
+FRC_FROM, FRC_TO = 0.1, 0.6
+FIG3_OMEGA = 0.3
+FAMILIES = {"c0": (0.5, 1.0, 2.0), "e0": (0.1, 0.3, 0.5), "f0": (0.5, 1.0, 2.0)}
+BIF_RANGES = {"c0": (0.05, 3.0), "e0": (0.02, 1.5), "f0": (0.0, 4.0)}
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One run of a subcommand into ``DIR/key``."""
+
+    key: str
+    figure: str
+    caption: str
+    argv: tuple[str, ...]
+    png: str
+    kind: str  # compare | frc | bifurcation | timing
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PaperSettings:
+    """What ``--quick`` changes: resolution only, never the model or the operating points."""
+
+    quick: bool = False
+    jobs: int | None = None
+
+    @property
+    def bif_steps(self) -> int:
+        return 24 if self.quick else 160
+
+    @property
+    def bif_periods(self) -> tuple[int, int]:
+        return (100, 40) if self.quick else (300, 100)
+
+    @property
+    def frc_max_points(self) -> int:
+        """Whole curves in both modes: with f0 = 0 a curve is about 300 points, 0.5 s."""
+        return 1500
+
+    @property
+    def f0_range(self) -> tuple[float, float]:
+        """Fig. 7(b): the primary resonance and its jumps."""
+        return (0.2, 0.4) if self.quick else (0.15, 0.45)
+
+    @property
+    def timing_target(self) -> float:
+        return 1e-4 if self.quick else 1e-6
+
+    @property
+    def timing_repeats(self) -> int:
+        return 1 if self.quick else 5
+
+    @property
+    def sweep_points(self) -> int:
+        return 13 if self.quick else 41
+
+    @property
+    def sweep_periods(self) -> tuple[int, int]:
+        """Base periods per frequency and how many of them are measured."""
+        return (40, 10) if self.quick else (100, 20)
+
+    def identity(self) -> dict[str, Any]:
+        return {"quick": self.quick}
+
+
+def stages(settings: PaperSettings) -> list[Stage]:
+    """The runs behind Figs. 3-7, in order."""
+    jobs = [] if settings.jobs is None else ["--jobs", str(settings.jobs)]
+    def frc_range(max_points: int, lo: float = FRC_FROM, hi: float = FRC_TO
+                  ) -> tuple[str, ...]:
+        return ("--from", str(lo), "--to", str(hi), "--max-points", str(max_points))
+
+    frc_common = frc_range(settings.frc_max_points)
+    transient, record = settings.bif_periods
+    out: list[Stage] = [
+        Stage("fig3_waveform", "Fig. 3", "Time-domain waveforms: IHBM (circles) vs Newmark "
+              f"from rest (line), preset paper at omega = {FIG3_OMEGA}",
+              ("compare", "--preset", "paper", "--omega", str(FIG3_OMEGA)), "compare.png",
+              "compare"),
+        Stage("fig3_table1", "Fig. 3 (Table 1)", "The same comparison with Table 1 as "
+              f"printed (torque fluctuation f0 = 1: the base is the rotation) at omega = "
+              f"{FIG3_OMEGA}", ("compare", "--preset", "table1", "--omega", str(FIG3_OMEGA)),
+              "compare.png", "compare"),
+        Stage("timing", "Sec. 4 timing", "IHBM vs Newmark time to the steady state at equal "
+              "accuracy", (), "timing.png", "timing"),
+        Stage("fig4_backlash", "Fig. 4", "Amplitude-frequency curve with backlash (preset "
+              "paper) and without (b = 0)",
+              ("frc", "--preset", "paper", "--compare-linear", *frc_common), "frc.png", "frc"),
+        Stage("fig4_table1", "Fig. 4 (Table 1)", "The same with Table 1 as printed, without "
+              "torque fluctuation (f0 = 0)",
+              ("frc", "--preset", "table1", "--set", "f0=0", "--compare-linear", *frc_common),
+              "frc.png", "frc"),
+    ]
+    number = {"c0": 5, "e0": 6, "f0": 7}
+    for name in ("c0", "e0", "f0"):
+        lo, hi = BIF_RANGES[name]
+        sets = [] if name == "f0" else ["--set", f"f0={BIF_F0}"]
+        out.append(Stage(
+            f"fig{number[name]}a_{name}", f"Fig. {number[name]}(a)",
+            f"Poincare bifurcation diagram against {name} (preset paper"
+            + ("" if name == "f0" else f", f0 = {BIF_F0}") + f", omega = {BIF_OMEGA}, "
+            "up-sweep, two chains)",
+            ("bifurcation", "--preset", "paper", *sets, "--param", name, "--from", str(lo),
+             "--to", str(hi), "--steps", str(settings.bif_steps), "--omega", str(BIF_OMEGA),
+             "--mode", "up", "--runs", "2", "--transient", str(transient), "--record",
+             str(record), "--no-progress", *jobs),
+            "bifurcation.png", "bifurcation", {"param": name}))
+        values = ",".join(f"{v:g}" for v in FAMILIES[name])
+        if name == "f0":
+            lo, hi = settings.f0_range
+            out.append(Stage(
+                "fig7b_f0", "Fig. 7(b)", f"Amplitude-frequency curves for f0 = "
+                f"{values.replace(',', ', ')} by up- and down-sweeps of time integration "
+                f"(preset paper, omega {lo:g} to {hi:g})", (), "sweep.png", "sweep",
+                {"param": name}))
+            continue
+        out.append(Stage(
+            f"fig{number[name]}b_{name}", f"Fig. {number[name]}(b)",
+            f"Amplitude-frequency curves for {name} = {values.replace(',', ', ')} "
+            "(preset paper)",
+            ("frc", "--preset", "paper", "--family", f"{name}={values}", *frc_common),
+            "frc.png", "frc", {"param": name}))
+    return out
+
+
+__all__ = ["BIF_F0", "BIF_OMEGA", "FAMILIES", "PaperSettings", "Stage", "stages"]

@@ -1,0 +1,417 @@
+"""The seed's claims, the evidence our runs give for each, and a verdict decided by a stated
+rule (never by hand): ``reproduced``, ``reproduced qualitatively`` or ``not reproduced``.
+
+Every function here reads only the files a stage wrote (``frc.csv``/``points.json``,
+``motion.csv``, ``compare.json``, ``timing.json``), so the table can be rebuilt from a
+finished output folder (``geardyn plot DIR``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+REPRODUCED = "reproduced"
+QUALITATIVE = "reproduced qualitatively"
+NOT = "not reproduced"
+MISSING = "not evaluated"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One row of the report's table."""
+
+    figure: str
+    seed: str
+    found: str
+    verdict: str
+    rule: str
+
+
+# ---- reading the stage outputs ---------------------------------------------------------------
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One amplitude-frequency curve (period-1 branch) of an ``frc`` run."""
+
+    label: str
+    omega: list[float]
+    amplitude: list[float]
+    stable: list[bool]
+    impact: list[str]
+    folds: list[float]
+    jumps: dict[str, float]
+    jump_amplitudes: dict[str, float]
+
+    @property
+    def peak(self) -> float:
+        return max(self.amplitude) if self.amplitude else math.nan
+
+    @property
+    def omega_at_peak(self) -> float:
+        return self.omega[self.amplitude.index(self.peak)] if self.amplitude else math.nan
+
+    @property
+    def regimes(self) -> list[str]:
+        order = ("no_contact", "no_impact", "single_sided", "double_sided")
+        return [r for r in order if r in set(self.impact)]
+
+    @property
+    def hysteresis(self) -> float:
+        """Total width of the frequency ranges with coexisting stable solutions (where up-
+        and down-sweeps differ); 0 without jumps."""
+        return _union_length(self.coexistence())
+
+    @property
+    def has_jumps(self) -> bool:
+        return len(self.folds) >= 2
+
+    def describe(self, name: str) -> str:
+        hyst = f"coexistence over {self.hysteresis:.4f}" if self.hysteresis else "no jumps"
+        return (f"{name} = {self.label}: peak {self.peak:.3g} at omega "
+                f"{self.omega_at_peak:.4f}, {len(self.folds)} folds, {hyst}, impacts "
+                f"{'/'.join(self.regimes) or 'none'}")
+
+    def coexistence(self) -> list[tuple[float, float]]:
+        """Frequency intervals covered by two or more stable stretches of the branch."""
+        segments: list[tuple[float, float]] = []
+        start = None
+        for i, s in enumerate(self.stable + [False]):
+            if s and start is None:
+                start = i
+            elif not s and start is not None:
+                seg = self.omega[start:i]
+                if len(seg) > 1:
+                    segments.append((min(seg), max(seg)))
+                start = None
+        out = []
+        for i in range(len(segments)):
+            for j in range(i + 1, len(segments)):
+                lo = max(segments[i][0], segments[j][0])
+                hi = min(segments[i][1], segments[j][1])
+                if hi > lo:
+                    out.append((lo, hi))
+        return out
+
+    @property
+    def hardening(self) -> bool | None:
+        """The branch bends to higher frequency: an up-sweep leaves the *upper* branch (the
+        amplitude drops at the up-sweep jump, rises at the down-sweep one). ``None`` without
+        both jumps; ``False`` for softening."""
+        a = self.jump_amplitudes
+        if "up_sweep_jump" not in a or "down_sweep_jump" not in a:
+            return None
+        return bool(a["up_sweep_jump"] > a["down_sweep_jump"])
+
+
+def _union_length(intervals: list[tuple[float, float]]) -> float:
+    total, end = 0.0, -math.inf
+    for lo, hi in sorted(intervals):
+        lo = max(lo, end)
+        if hi > lo:
+            total += hi - lo
+            end = hi
+    return total
+
+
+@dataclass(frozen=True)
+class SweepCurve:
+    """An up- and a down-sweep of time integration over the same frequencies."""
+
+    label: str
+    omega: list[float]
+    up: list[float]
+    down: list[float]
+    impact: list[str]
+    tolerance: float = 0.05  # |up - down| above this fraction of the peak: two attractors
+
+    @property
+    def peak(self) -> float:
+        return max(self.up + self.down)
+
+    @property
+    def omega_at_peak(self) -> float:
+        both = self.up + self.down
+        return (self.omega + self.omega)[both.index(self.peak)]
+
+    @property
+    def regimes(self) -> list[str]:
+        order = ("no_contact", "no_impact", "single_sided", "double_sided")
+        return [r for r in order if r in set(self.impact)]
+
+    def _split(self) -> list[int]:
+        return [i for i, (a, b) in enumerate(zip(self.up, self.down, strict=True))
+                if abs(a - b) > self.tolerance * self.peak]
+
+    @property
+    def hysteresis(self) -> float:
+        """Frequency width where the sweeps land on different attractors (grid cells)."""
+        step = (self.omega[-1] - self.omega[0]) / max(len(self.omega) - 1, 1)
+        return len(self._split()) * step
+
+    @property
+    def has_jumps(self) -> bool:
+        return bool(self._split())
+
+    @property
+    def hardening(self) -> bool | None:
+        """Hardening when, where the sweeps differ, the up-sweep holds the larger amplitude
+        (it rides the upper branch to higher frequency)."""
+        idx = self._split()
+        if not idx:
+            return None
+        return bool(sum(self.up[i] - self.down[i] for i in idx) > 0)
+
+    def describe(self, name: str) -> str:
+        hyst = (f"up and down sweeps differ over {self.hysteresis:.4f}" if self.hysteresis
+                else "no jumps")
+        return (f"{name} = {self.label}: peak {self.peak:.3g} at omega "
+                f"{self.omega_at_peak:.4f}, {hyst}, impacts "
+                f"{'/'.join(self.regimes) or 'none'}")
+
+
+def sweep_curves(directory: Path) -> list[SweepCurve]:
+    """The f0 sweeps of the paper's Fig. 7(b) stage (``sweep.csv``)."""
+    rows = _rows(directory / "sweep.csv")
+    out = []
+    for f0 in dict.fromkeys(r["f0"] for r in rows):
+        up = sorted(((float(r["omega"]), r) for r in rows
+                     if r["f0"] == f0 and r["direction"] == "up"), key=lambda t: t[0])
+        down = sorted(((float(r["omega"]), r) for r in rows
+                       if r["f0"] == f0 and r["direction"] == "down"), key=lambda t: t[0])
+        out.append(SweepCurve(label=f0, omega=[w for w, _ in up],
+                              up=[float(r["amplitude"]) for _, r in up],
+                              down=[float(r["amplitude"]) for _, r in down],
+                              impact=[r["impact"] for _, r in up + down]))
+    return out
+
+
+def frc_curves(directory: Path, group: str | None) -> list[Curve]:
+    """The period-1 curves of an ``frc`` output folder, one per value of ``group``."""
+    rows = [r for r in _rows(directory / "frc.csv") if r.get("period", "1") in ("1", "")]
+    points = json.loads((directory / "points.json").read_text())
+    keys: dict[str, list[dict[str, str]]] = {}
+    for r in rows:
+        keys.setdefault(r.get(group, "") if group else "", []).append(r)
+    curves = []
+    for label, rs in keys.items():
+        def mine(d: dict[str, Any], label: str = label) -> bool:
+            return not group or str(d.get(group)) == label or _same(d.get(group), label)
+
+        folds = [float(s["omega"]) for s in points["special_points"]
+                 if s["kind"] == "fold" and mine(s) and s.get("period", 1) == 1]
+        mine_jumps = [j for j in points["jumps"] if mine(j) and j.get("period", 1) == 1]
+        jumps = {j["kind"]: float(j["at"]) for j in mine_jumps}
+        jump_amp = {j["kind"]: float(j["amplitude"]) for j in mine_jumps}
+        curves.append(Curve(label=label, omega=[float(r["omega"]) for r in rs],
+                            amplitude=[float(r["amplitude"]) for r in rs],
+                            stable=[r["stable"] in ("1", "True", "true") for r in rs],
+                            impact=[r["impact"] for r in rs], folds=sorted(folds),
+                            jumps=jumps, jump_amplitudes=jump_amp))
+    return curves
+
+
+def _same(a: Any, b: str) -> bool:
+    try:
+        return a is not None and math.isclose(float(a), float(b))
+    except (TypeError, ValueError):
+        return False
+
+
+def motion_table(directory: Path) -> tuple[list[float], list[list[str]]]:
+    """Per parameter value: the motions of its runs (``period-n``, ``quasi-periodic``,
+    ``chaotic``) from ``motion.csv``."""
+    by: dict[float, list[str]] = {}
+    for r in _rows(directory / "motion.csv"):
+        m = r["motion"]
+        label = f"period-{r['period']}" if m == "periodic" else m
+        by.setdefault(float(r["param"]), []).append(label)
+    values = sorted(by)
+    return values, [by[v] for v in values]
+
+
+def regime_fractions(values: list[float], motions: list[list[str]], lo: float, hi: float
+                     ) -> dict[str, float]:
+    """Fractions of the (value, run) points in ``lo < value < hi`` per class: ``period-1``,
+    ``period-n`` (n > 1), ``quasi-periodic``, ``chaotic``, and ``non-periodic`` (the last
+    two together)."""
+    pts = [m for v, ms in zip(values, motions, strict=True) if lo < v < hi for m in ms]
+    n = len(pts)
+    if n == 0:
+        return {}
+    f = {k: sum(1 for m in pts if m == k) / n for k in ("period-1", "quasi-periodic",
+                                                          "chaotic")}
+    f["period-n"] = sum(1 for m in pts if m.startswith("period-") and m != "period-1") / n
+    f["non-periodic"] = f["quasi-periodic"] + f["chaotic"]
+    f["points"] = n
+    return f
+
+
+# ---- verdict rules -------------------------------------------------------------------------
+
+DOMINANT = 0.5  # a regime "holds" on a range when at least half of its points show it
+
+REGIME_RULE = (f"exact regime on >= {DOMINANT:.0%} of the points in the quoted range: "
+               f"reproduced; else the same periodic/non-periodic class on >= {DOMINANT:.0%}: "
+               "qualitatively; else not")
+
+
+def regime_claim(figure: str, name: str, seed: str, pieces: list[tuple[float, float, str]],
+                 values: list[float], motions: list[list[str]]) -> Claim:
+    """A quoted sequence of regimes over ranges of ``name``, e.g. chaotic below 0.96."""
+    found, grades = [], []
+    for lo, hi, regime in pieces:
+        f = regime_fractions(values, motions, lo, hi)
+        rng = _range_text(name, lo, hi)
+        if not f:
+            found.append(f"{rng}: no points")
+            grades.append(0)
+            continue
+        klass = "non-periodic" if regime in ("quasi-periodic", "chaotic", "non-periodic") \
+            else "periodic"
+        exact = f.get(regime, 0.0) if regime != "periodic" else 1 - f["non-periodic"]
+        same_class = f["non-periodic"] if klass == "non-periodic" else 1 - f["non-periodic"]
+        grades.append(2 if exact >= DOMINANT else 1 if same_class >= DOMINANT else 0)
+        found.append(f"{rng}: " + ", ".join(
+            f"{k} {100 * f[k]:.0f}%" for k in ("period-1", "period-n", "quasi-periodic",
+                                                "chaotic") if f[k] > 0))
+    verdict = REPRODUCED if min(grades) == 2 else QUALITATIVE if min(grades) >= 1 else NOT
+    return Claim(figure, seed, "; ".join(found), verdict, REGIME_RULE)
+
+
+def _range_text(name: str, lo: float, hi: float) -> str:
+    if math.isinf(hi):
+        return f"{name} > {lo:g}"
+    if lo <= 0:
+        return f"{name} < {hi:g}"
+    return f"{lo:g} < {name} < {hi:g}"
+
+
+def _monotone(xs: list[float], increasing: bool) -> bool:
+    pairs = list(zip(xs, xs[1:], strict=False))
+    return all((b > a) if increasing else (b < a) for a, b in pairs)
+
+
+def family_claims(figure: str, name: str, curves: list[Curve] | list[SweepCurve]
+                  ) -> list[Claim]:
+    """Claims on the trend of a family (Figs. 5b, 6b, 7b), in increasing ``name``."""
+    curves = sorted(curves, key=lambda c: float(c.label))
+    if len(curves) < 2:
+        return [Claim(figure, f"effect of {name}", "fewer than two curves", MISSING, "")]
+    peaks = [c.peak for c in curves]
+    widths = [c.hysteresis for c in curves]
+    detail = "; ".join(c.describe(name) for c in curves)
+    low, high = curves[0], curves[-1]
+    seed = {
+        "c0": ("small c0: larger amplitude, two jumps with single- and double-sided impact, "
+               "hardening; increasing c0 lowers the amplitude and removes the jumps and the "
+               "multiple solutions"),
+        "e0": ("larger e0: hardening, multiple stable solutions and jumps with the transition "
+               "from single- to double-sided impact; decreasing e0 removes jumps, impacts and "
+               "coexistence and lowers the amplitude"),
+        "f0": ("small f0: transitions no impact / single-sided / double-sided, strongly "
+               "hardening, smaller amplitude; increasing f0 removes the impacts and the "
+               "jumps (nearly linear) and raises the amplitude"),
+    }[name]
+    # the seed's direction: amplitude falls with c0, rises with e0 and f0
+    amp_up = name in ("e0", "f0")
+    jumps_up = name == "e0"  # nonlinearity (jump range) grows with e0, shrinks with c0, f0
+    amp_ok = _monotone(peaks, amp_up)
+    nonlin = high if jumps_up else low  # the curve the seed calls strongly nonlinear
+    lin = low if jumps_up else high
+    jump_ok = (nonlin.hysteresis > lin.hysteresis and nonlin.has_jumps
+               and widths == sorted(widths, reverse=not jumps_up))
+    impact_ok = "double_sided" in nonlin.regimes and (
+        len(lin.regimes) < len(nonlin.regimes) or "double_sided" not in lin.regimes)
+    hard_ok = nonlin.hardening is True
+    checks = {"amplitude trend": amp_ok, "jump range trend": jump_ok,
+              "impact regimes": impact_ok, "hardening": hard_ok}
+    n_ok = sum(checks.values())
+    verdict = REPRODUCED if n_ok == 4 else QUALITATIVE if amp_ok and n_ok >= 2 else NOT
+    found = (detail + ". Checks: " + ", ".join(f"{k} {'yes' if v else 'no'}"
+                                               for k, v in checks.items()))
+    rule = ("four checks on the curves in increasing " + name + ": peak amplitude "
+            + ("rises" if amp_up else "falls") + " monotonically; the range of coexisting "
+            "solutions " + ("grows" if jumps_up else "shrinks") + " monotonically and is "
+            "non-empty on the most nonlinear curve; that curve has double-sided impacts the "
+            "other end lacks; it bends to higher frequency (hardening). All four: "
+            "reproduced; the amplitude trend and at least one more: qualitatively")
+    return [Claim(figure, seed, found, verdict, rule)]
+
+
+def backlash_claims(figure: str, directory: Path, label: str) -> list[Claim]:
+    """Fig. 4: hardening, jumps and coexisting stable solutions with backlash; the b = 0 curve
+    nearly linear."""
+    curves = {c.label: c for c in frc_curves(directory, "curve")}
+    nl, lin = curves.get("nonlinear"), curves.get("linear")
+    if nl is None or lin is None:
+        return [Claim(figure, "backlash effect", "curves missing", MISSING, "")]
+    coex = nl.coexistence()
+    coex_text = ", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in coex) or "none"
+    found = (f"{label}: with backlash {len(nl.folds)} folds, "
+             f"coexisting stable solutions for omega in {coex_text}, peak {nl.peak:.3g} at "
+             f"omega {nl.omega_at_peak:.4f}; b = 0: {len(lin.folds)} folds, peak "
+             f"{lin.peak:.3g} at omega {lin.omega_at_peak:.4f}; impacts "
+             f"{'/'.join(nl.regimes)}")
+    hard = nl.hardening is True
+    ok = bool(coex) and len(nl.folds) >= 2 and hard and not lin.folds
+    verdict = REPRODUCED if ok else QUALITATIVE if (len(nl.folds) >= 2 or hard) else NOT
+    rule = ("reproduced when the backlash curve has two folds, coexisting stable stretches, "
+            "bends to higher frequency (the amplitude drops at the up-sweep jump) and the "
+            "b = 0 curve has no fold; qualitatively with the folds or the bending alone")
+    return [Claim(figure, "backlash makes the response strongly nonlinear: hardening, jumps "
+                  "and multiple coexisting stable solutions; b = 0 nearly linear",
+                  found, verdict, rule)]
+
+
+def waveform_claim(figure: str, directory: Path, label: str) -> Claim:
+    rec = json.loads((directory / "compare.json").read_text())
+    diff = rec["max_relative_difference"]["overall"]
+    imp = rec["impact"][0]
+    found = (f"{label}: max |Newmark - IHBM| = {diff:.2e} of the peak-to-peak "
+             f"({rec['harmonics']} harmonics, {rec['steps_per_period']} Newmark steps per "
+             f"period); impact regime IHBM {imp['ihbm']}, Newmark {imp['newmark']}")
+    ok = diff < 1e-3 and imp["agree"]
+    return Claim(figure, "the IHBM steady state agrees with the Newmark one", found,
+                 REPRODUCED if ok else NOT,
+                 "reproduced when the waveforms differ by < 1e-3 of the peak-to-peak and the "
+                 "impact regimes agree")
+
+
+def timing_claims(directory: Path) -> list[Claim]:
+    data = json.loads((directory / "timing.json").read_text())
+    from geardyn.analysis.timing import SEED_TIMING
+
+    out = []
+    for case in data["cases"]:
+        t = case["timing"]
+        found = (f"{case['label']}: at error {t['target']:g} (met: {t['met_target']}) IHBM "
+                 f"{t['hb_harmonics']} harmonics {t['hb_seconds'] * 1e3:.3g} ms, Newmark "
+                 f"{t['newmark_steps_per_period']} steps/period, {t['newmark_periods']} "
+                 f"periods ({t['newmark_periods'] * t['mesh_harmonic']} mesh cycles) "
+                 f"{t['newmark_seconds'] * 1e3:.3g} ms: ratio Newmark/IHBM "
+                 f"{t['ratio_newmark_over_hb']:.3g} (seed {SEED_TIMING['ratio']:.2f})")
+        r = t["ratio_newmark_over_hb"]
+        verdict = (REPRODUCED if t["met_target"] and 0.5 * SEED_TIMING["ratio"] <= r
+                   <= 2 * SEED_TIMING["ratio"] else QUALITATIVE if t["met_target"] and r > 1
+                   else NOT)
+        out.append(Claim("Sec. 4", "IHBM 13.51 s vs Newmark 78.84 s (300 cycles) to the "
+                         "steady state: the IHBM is 5.8 times faster", found, verdict,
+                         "at equal accuracy: ratio within a factor 2 of 5.8: reproduced; "
+                         "IHBM faster (ratio > 1): qualitatively; else not"))
+    return out
+
+
+__all__ = ["Claim", "Curve", "SweepCurve", "backlash_claims", "family_claims", "frc_curves",
+           "motion_table", "regime_claim", "regime_fractions", "sweep_curves",
+           "timing_claims", "waveform_claim"]
