@@ -226,3 +226,28 @@ def test_basins_cli(config, tmp_path, capsys):
                  "--out", str(tmp_path / "b2")]) == 2
     assert main(["basins", "--config", config, "--omega", "0.52", "--dof", "2",
                  "--out", str(tmp_path / "b3")]) == 2
+
+
+def test_hb_overlay_passes_through_the_period_one_poincare_points(tmp_path):
+    """--hb: the continued HB branch, sampled at the Poincare phase, goes through the
+    points the time integration settles on (paper preset, a range past the jump where the
+    period-1 branch is single-valued and stable)."""
+    out = tmp_path / "hb"
+    assert main(["bifurcation", "--preset", "paper", "--param", "omega", "--from", "0.36",
+                 "--to", "0.40", "--steps", "5", "--transient", "200", "--record", "8",
+                 "--jobs", "1", "--hb", "--out", str(out)]) == 0
+    hb = list(csv.DictReader(open(out / "hb.csv", newline="")))
+    assert hb and all(r["stable"] == "1" for r in hb)
+    hx = np.array([float(r["param"]) for r in hb])
+    hq = np.array([float(r["q"]) for r in hb])
+    order = np.argsort(hx)
+    assert np.all(np.diff(hx[order]) > 0)  # single-valued here: no fold in the range
+    pts = list(csv.DictReader(open(out / "poincare.csv", newline="")))
+    motion = list(csv.DictReader(open(out / "motion.csv", newline="")))
+    assert all(m["motion"] == "periodic" and m["period"] == "1" for m in motion)
+    for p in pts:
+        w, q = float(p["param"]), float(p["q"])
+        # q = x1 - x2 swings by about +-0.5 over a period: a wrong phase would be far off;
+        # 15 harmonics and linear interpolation between continuation points give ~4e-6
+        assert abs(np.interp(w, hx[order], hq[order]) - q) < 1e-4, (w, q)
+    assert main(["plot", str(out)]) == 0  # the overlay is redrawn from hb.csv

@@ -680,17 +680,20 @@ def bifurcation(
 
 
 def bifurcation_figure(result: BifurcationResult, *, q_label: str | None = None,
-                       dte_scale: float | None = None, title: str | None = None) -> Any:
-    """Poincare ``q`` against the parameter, coloured by motion class (seed Figs. 5a-7a)."""
+                       dte_scale: float | None = None, title: str | None = None,
+                       hb: Mapping[str, Sequence[float]] | None = None) -> Any:
+    """Poincare ``q`` against the parameter, coloured by motion class (seed Figs. 5a-7a);
+    ``hb`` (``param, q, stable``) overlays a harmonic balance branch."""
     cols = result.poincare_columns()
     return draw_bifurcation(cols["param"], cols["q"], [p.motion.motion for p in result.points],
                             x_label=result.plan.spec.label, q_label=q_label,
-                            dte_scale=dte_scale, title=title)
+                            dte_scale=dte_scale, title=title, hb=hb)
 
 
 def draw_bifurcation(param: Sequence[float], q: Sequence[float], motions: Sequence[str], *,
                      x_label: str, q_label: str | None = None, dte_scale: float | None = None,
-                     title: str | None = None) -> Any:
+                     title: str | None = None,
+                     hb: Mapping[str, Sequence[float]] | None = None) -> Any:
     """The figure of :func:`bifurcation_figure` from plain data (what ``poincare.csv`` and
     ``motion.csv`` hold): ``param``, ``q`` per Poincare point and ``motions`` per
     (value, run), each with ``len(q) / len(motions)`` consecutive points."""
@@ -708,10 +711,18 @@ def draw_bifurcation(param: Sequence[float], q: Sequence[float], motions: Sequen
         if np.any(sel):
             ax.scatter(param[sel], q[sel], s=1.5, lw=0, c=MOTION_COLORS[motion],
                        label=f"{motion} ({n})", rasterized=True)
+    if hb is not None and len(hb["param"]):
+        hx, hq = np.asarray(hb["param"], float), np.asarray(hb["q"], float)
+        st = np.asarray(hb["stable"], float) > 0.5
+        for flag, style, label in ((True, "-", "HB period-1, stable"),
+                                   (False, "--", "HB period-1, unstable")):
+            y = np.where(st == flag, hq, np.nan)  # gaps where the other class holds
+            if np.any(np.isfinite(y)):
+                ax.plot(hx, y, style, color="black", lw=1.0, label=label)
     ax.set_xlabel(x_label)
     ax.set_ylabel(q_label or "q at tau = k T (Poincare section) [dimensionless]")
     ax.grid(True, alpha=0.3)
-    if ax.collections:
+    if ax.collections or ax.lines:
         ax.legend(loc="best", fontsize="small", markerscale=5)
     if dte_scale is not None:
         sec = ax.secondary_yaxis("right", functions=(lambda q: q * dte_scale,

@@ -214,10 +214,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--spread", metavar="X", type=common.finite_float, default=2.0,
                    help="initial spread of runs >= 1, in half gaps (velocities: times the "
                    "highest natural frequency); default 2")
+    s.add_argument("--hb", action="store_true",
+                   help="overlay the period-1 harmonic balance branch over the same range "
+                   "(continuation with Floquet stability; its q at tau = k T, the Poincare "
+                   "section: stable solid, unstable dashed); written to hb.csv")
     add_record_options(parser)
     add_executor_options(parser)
     common.add_problem_options(parser)
     common.add_output_options(parser)
+
+
+def hb_overlay(problem: Any, plan: Any) -> dict[str, list]:
+    """The HB branch over the sweep's range: ``param, q, stable`` (q at tau = 0, the phase
+    of the Poincare section), by continuation in omega or in the swept parameter."""
+    import numpy as np
+
+    from geardyn.continuation.frc import default_options, frequency_response, parameter_response
+    from geardyn.errors import NumericalError
+
+    spec, values = plan.spec, plan.values
+    lo, hi = min(values), max(values)
+    if lo == hi:
+        raise common.UsageError("--hb: needs a range (--from differs from --to)")
+    basis, hbo = problem.basis(), problem.hb_options()
+    sys_lo, W_lo = spec.build(lo)
+    _, W_hi = spec.build(hi)
+    try:
+        if spec.name == "omega":  # W is proportional to omega
+            branch = frequency_response(sys_lo, W_lo, W_hi, basis, hb_options=hbo,
+                                        options=default_options(W_lo, W_hi,
+                                                                tol=max(hbo.tol, 1e-10)))
+            x = [lo + (p.lam - W_lo) * (hi - lo) / (W_hi - W_lo) for p in branch.points]
+        else:
+            if W_lo != W_hi:
+                raise common.UsageError(f"--hb: the range of {spec.name} changes the base "
+                                        f"frequency (torque fluctuation on/off); keep both ends "
+                                        f"on one side of 0")
+            branch = parameter_response(lambda v: spec.build(v)[0], spec.name, W_lo, lo, hi,
+                                        basis, hb_options=hbo,
+                                        options=default_options(lo, hi, tol=max(hbo.tol, 1e-10)))
+            x = [p.lam for p in branch.points]
+    except ArithmeticError as exc:
+        raise NumericalError(f"--hb: continuation failed: {type(exc).__name__}: {exc}") from exc
+    tau0 = np.zeros(1)
+    q = [float(p.solution.q(tau0, 0)[0]) for p in branch.points]
+    return {"param": x, "q": q, "stable": [int(bool(v)) for v in branch.stable()]}
 
 
 def _values(args: argparse.Namespace) -> tuple[float, ...]:
@@ -288,8 +329,14 @@ def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: An
                 "parameters": problem.parameters(), "solver": problem.solver_settings(),
                 "config_toml": problem.to_toml(), "figure": figure}
         out.write_netcdf("bifurcation.nc", bifurcation_dataset(result, attrs=meta))
+        hb = None
+        if args.hb:
+            with numerical("--hb overlay"):
+                hb = hb_overlay(problem, plan)
+            out.write_csv("hb.csv", hb)
         out.write_figure("bifurcation.png", bifurcation_figure(
-            result, q_label=q_label, dte_scale=figure["dte_scale"], title=figure["title"]))
+            result, q_label=q_label, dte_scale=figure["dte_scale"], title=figure["title"],
+            hb=hb))
         counts = result.counts()
         out.complete(points=len(result.points), counts=counts,
                      computed_chunks=ticker.computed, resumed_chunks=total - ticker.computed,
@@ -308,6 +355,11 @@ def _title(problem: Any, plan: Any) -> str:
     fixed = "" if spec.name == "omega" else f" at omega = {spec.omega:g}"
     head = (f"preset {problem.preset}" if problem.preset else
             "gear pair" if problem.is_gear_pair else "system")
+    if problem.pair is not None:  # the fixed coefficients the seed varies
+        p = problem.pair
+        shown = ", ".join(f"{k} = {getattr(p, k):g}" for k in ("c0", "e0", "f0")
+                          if k != spec.name)
+        fixed += f" ({shown}, b/bc = {p.b / p.bc:g})"
     s = plan.settings
     return (f"{head}: Poincare section against {spec.name}{fixed}\n{plan.mode} sweep, "
             f"{plan.runs} run(s) per value, {s.transient} transient + {s.record} recorded "
@@ -326,7 +378,10 @@ def replot(directory) -> list:
     points = common.float_columns(read_csv(d / "poincare.csv"), ["param", "q"])
     motions = read_csv(d / "motion.csv")["motion"]
     figure = common.saved_attr(d / "bifurcation.nc", "figure")
+    hb = None
+    if (d / "hb.csv").is_file():
+        hb = common.float_columns(read_csv(d / "hb.csv"), ["param", "q", "stable"])
     fig = draw_bifurcation(points["param"], points["q"], motions, x_label=figure["x_label"],
                            q_label=figure["q_label"], dte_scale=figure["dte_scale"],
-                           title=figure["title"])
+                           title=figure["title"], hb=hb)
     return [write_figure(d / "bifurcation.png", fig)]

@@ -111,6 +111,7 @@ def _curves(problem, args):
 
 def run(args: argparse.Namespace) -> int:
     problem = common.resolve_problem(args)
+    common.warn_risky(problem, harmonic_balance=True)
     from geardyn.errors import ConfigError
 
     param = args.param
@@ -533,7 +534,11 @@ def _write(problem, args, out, result, family_name, partial: bool = False) -> No
     if partial:
         return
     out.write_text("config.toml", problem.to_toml())
-    out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(meta)))
+    from geardyn import __version__
+
+    nc_meta = {"geardyn_version": __version__, **meta, "config_toml": problem.to_toml(),
+               "title": "geardyn amplitude-frequency curve (frc)"}
+    out.write_netcdf("frc.nc", _dataset(cols, nc_attrs(nc_meta)))
     out.write_figure("frc.png", figure(cols, points))
 
 

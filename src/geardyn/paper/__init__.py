@@ -115,6 +115,14 @@ def stages(settings: PaperSettings) -> list[Stage]:
               ("frc", "--preset", "table1", "--set", "f0=0", "--compare-linear", *frc_common),
               "frc.png", "frc"),
     ]
+    out.append(Stage(
+        "fig4_poincare", "Fig. 4 (cross-check)", "Poincare points of up-sweeps of time "
+        "integration against omega, with the period-1 HB branch and its stability overlaid "
+        "(preset paper)",
+        ("bifurcation", "--preset", "paper", "--param", "omega", "--from", "0.2", "--to",
+         "0.5", "--steps", str(settings.bif_steps), "--mode", "up", "--runs", "2",
+         "--transient", str(transient), "--record", str(record), "--hb", "--no-progress",
+         *jobs), "bifurcation.png", "bifurcation", {"param": "omega"}))
     number = {"c0": 5, "e0": 6, "f0": 7}
     for name in ("c0", "e0", "f0"):
         lo, hi = BIF_RANGES[name]

@@ -125,6 +125,9 @@ def evaluate(root: Path) -> list[C.Claim]:
         rows.extend(C.timing_claims(root / "timing"))
     guarded(C.backlash_claims, "Fig. 4", root / "fig4_backlash", "preset paper")
     guarded(C.backlash_claims, "Fig. 4", root / "fig4_table1", "Table 1 (f0 = 0)")
+    if (root / "fig4_poincare" / "poincare.csv").is_file():
+        guarded(C.sweep_jump_claim, "Fig. 4", root / "fig4_poincare",
+                root / "fig4_backlash")
     number = {"c0": 5, "e0": 6, "f0": 7}
     for name in ("c0", "e0", "f0"):
         d = root / f"fig{number[name]}a_{name}"
@@ -224,7 +227,7 @@ def write_report(root: Path, settings: PaperSettings, state: dict[str, Any]) -> 
         if regimes:
             blocks.append(Code(regimes))
     blocks += [Heading("Reproduce"),
-               Para("`geardyn paper --out DIR` (full, under 5 minutes on 2 cores) or "
+               Para("`geardyn paper --out DIR` (full, about 2 minutes on 2 cores) or "
                     "`geardyn paper --quick --out DIR` (coarse). Rerunning on the same DIR "
                     "skips finished stages and resumes interrupted ones. Each stage can be "
                     "rerun alone with the command shown under its figure."),

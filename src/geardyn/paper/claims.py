@@ -374,6 +374,32 @@ def backlash_claims(figure: str, directory: Path, label: str) -> list[Claim]:
                   found, verdict, rule)]
 
 
+def sweep_jump_claim(figure: str, bif_dir: Path, frc_dir: Path) -> Claim:
+    """The jump of an up-sweep of time integration (Poincare points of run 0) against the
+    up-sweep jump the continuation predicts (the fold of the backlash curve)."""
+    import numpy as np
+
+    rows = [r for r in _rows(bif_dir / "poincare.csv") if r["run"] == "0"]
+    by: dict[float, list[float]] = {}
+    for r in rows:
+        by.setdefault(float(r["param"]), []).append(float(r["q"]))
+    w = np.array(sorted(by))
+    q = np.array([np.mean(by[v]) for v in w])
+    i = int(np.argmax(np.abs(np.diff(q))))
+    lo, hi = float(w[i]), float(w[i + 1])
+    pred = [c.jumps.get("up_sweep_jump") for c in frc_curves(frc_dir, "curve")
+            if c.label == "nonlinear"]
+    fold = pred[0] if pred and pred[0] is not None else math.nan
+    found = (f"largest step of the up-sweep's Poincare q ({abs(q[i + 1] - q[i]):.3g}) between "
+             f"omega {lo:.4f} and {hi:.4f}; continuation's up-sweep jump (fold) at "
+             f"{fold:.4f}")
+    ok = lo - 1e-9 <= fold <= hi + 1e-9
+    return Claim(figure, "jump discontinuities appear when the frequency is swept", found,
+                 REPRODUCED if ok else NOT,
+                 "reproduced when the time-integration up-sweep jumps in the grid interval "
+                 "that holds the predicted fold")
+
+
 def waveform_claim(figure: str, directory: Path, label: str) -> Claim:
     rec = json.loads((directory / "compare.json").read_text())
     diff = rec["max_relative_difference"]["overall"]
@@ -414,4 +440,4 @@ def timing_claims(directory: Path) -> list[Claim]:
 
 __all__ = ["Claim", "Curve", "SweepCurve", "backlash_claims", "family_claims", "frc_curves",
            "motion_table", "regime_claim", "regime_fractions", "sweep_curves",
-           "timing_claims", "waveform_claim"]
+           "sweep_jump_claim", "timing_claims", "waveform_claim"]

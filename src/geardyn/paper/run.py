@@ -53,6 +53,11 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
             code = main(argv)
         err = ebuf.getvalue().strip()
         buf.write(ebuf.getvalue())
+        if code > 128:  # Ctrl-C / SIGTERM inside the stage: stop the whole pipeline
+            from geardyn.errors import Interrupted
+
+            raise Interrupted(f"interrupted in stage {stage.key} (its finished work is kept; "
+                              f"run the same command again to resume)", signum=code - 128)
     (root / "logs").mkdir(exist_ok=True)
     write_text(root / "logs" / f"{stage.key}.log", buf.getvalue() + (err and f"\n{err}\n"))
     status = "complete" if code == 0 else f"failed (exit {code})"
