@@ -22,6 +22,7 @@ from geardyn.errors import ConfigError
 from geardyn.harmonic.newton import solve_periodic
 from geardyn.io.config import loads_config
 from geardyn.stability.floquet import floquet
+from oscillators import OSC_TOML
 
 
 def oscillator(zeta: float, f0: float, f1: float, b: float = 1.0) -> g.System:
@@ -32,25 +33,6 @@ def oscillator(zeta: float, f0: float, f1: float, b: float = 1.0) -> g.System:
     )
 
 
-OSC_TOML = """
-[system]
-mass = [[1.0]]
-damping = [[0.1]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.2
-"""
 
 
 # ---- the known period doubling ---------------------------------------------------------------

@@ -18,26 +18,7 @@ import pytest
 
 from geardyn.cli.main import main
 from geardyn.io.store import read_netcdf
-
-OSC_TOML = """
-[system]
-mass = [[1.0]]
-damping = [[0.1]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.2
-"""
+from oscillators import OSC_TOML
 
 FINAL = ("poincare.csv", "motion.csv", "regimes.json", "regimes.txt", "bifurcation.nc",
          "bifurcation.png", "config.toml")

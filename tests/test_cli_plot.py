@@ -11,26 +11,8 @@ import pytest
 
 from geardyn.cli.main import main
 from geardyn.io.store import read_csv, read_netcdf
+from oscillators import OSC_TOML
 
-OSC_TOML = """
-[system]
-mass = [[1.0]]
-damping = [[0.1]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.2
-"""
 GEAR = ["--preset", "table1", "--set", "f0=0"]
 SWEEP = ["--transient", "100", "--record", "20", "--steps-per-period", "1600", "--jobs", "1"]
 

@@ -20,28 +20,10 @@ import pytest
 from geardyn.cli.main import main
 from geardyn.continuation.frc import frequency_response
 from geardyn.continuation.journal import Journal, state_record
+from oscillators import OSC_TOML as PD_SYSTEM
 
 PAPER = ["frc", "--preset", "paper", "--from", "0.1", "--to", "0.6"]
 
-PD_SYSTEM = """
-[system]
-mass = [[1.0]]
-damping = [[0.1]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.2
-"""
 
 
 def read_rows(path: Path) -> list[dict]:
