@@ -73,19 +73,11 @@ def _rel_diff(a, b) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from geardyn.cli.solve import MAX_FREQUENCY
+    from geardyn.cli.solve import checked_frequency
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem)
-    omega = float(args.omega)
-    W = problem.base_frequency(omega)
-    if not (math.isfinite(W) and W > 0):
-        raise common.UsageError(f"--omega {args.omega}: gives a base frequency W = {W!r}, "
-                                f"which is not a finite number > 0")
-    basis = problem.basis()
-    if W * basis.n_harmonics > MAX_FREQUENCY:
-        raise common.UsageError(f"--omega {args.omega}: the highest harmonic frequency "
-                                f"{W * basis.n_harmonics:.3g} exceeds {MAX_FREQUENCY:.0e}")
+    omega, W, basis = checked_frequency(args, problem)
     options = problem.hb_options()
     system = problem.system
     m = basis.subharmonic

@@ -43,10 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     common.add_output_options(parser)
 
 
-def run(args: argparse.Namespace) -> int:
-    # every input is validated before the output folder is touched
-    problem = common.resolve_problem(args, solver={"samples": args.samples})
-    common.warn_risky(problem)
+def checked_frequency(args: argparse.Namespace, problem) -> tuple[float, float, object]:
+    """``(omega, W, basis)`` of ``--omega``, or a usage error when the base frequency is not
+    a finite positive number or its highest harmonic overflows the HB matrices."""
     omega = float(args.omega)
     W = problem.base_frequency(omega)
     if not (math.isfinite(W) and W > 0):
@@ -57,6 +56,14 @@ def run(args: argparse.Namespace) -> int:
         # the harmonic-balance matrices hold (n W)**2: keep them far from float overflow
         raise common.UsageError(f"--omega {args.omega}: the highest harmonic frequency "
                                 f"{W * basis.n_harmonics:.3g} exceeds {MAX_FREQUENCY:.0e}")
+    return omega, W, basis
+
+
+def run(args: argparse.Namespace) -> int:
+    # every input is validated before the output folder is touched
+    problem = common.resolve_problem(args, solver={"samples": args.samples})
+    common.warn_risky(problem)
+    omega, W, basis = checked_frequency(args, problem)
     options = problem.hb_options()
     samples = problem.samples
     identity = {"omega": omega, "preset": problem.preset, "problem": problem.document}
