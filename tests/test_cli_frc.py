@@ -221,3 +221,53 @@ def test_frc_nc_reads_back_as_the_csv_columns(tmp_path, config):
     ref.write_bytes(bytes(xr.Dataset(data, coords={"point": np.arange(3, dtype=np.int32)},
                                      attrs=attrs).to_netcdf(path=None, engine="scipy")))
     xr.testing.assert_identical(read_netcdf(mine), read_netcdf(ref))
+
+
+TWO_ELEMENTS = """
+[system]
+mass = [[1.0, 0.0], [0.0, 1.0]]
+damping = [[0.1, 0.0], [0.0, 0.1]]
+stiffness = [[2.0, -1.0], [-1.0, 2.0]]
+[[system.backlash]]
+coordinate = [1.0, 0.0]
+load = [1.0, 0.0]
+stiffness = 1.0
+half_gap = 0.2
+[[system.backlash]]
+coordinate = [1.0, -1.0]
+load = [1.0, -1.0]
+stiffness = 2.0
+half_gap = 0.1
+[[system.forcing]]
+dof = 1
+harmonic = 1
+cos = 0.5
+"""
+
+
+def test_frc_generic_system_with_two_elements_adds_their_columns(tmp_path):
+    import numpy as np
+
+    import geardyn as g
+    from geardyn.io.config import load_config
+
+    cfg = tmp_path / "two.toml"
+    cfg.write_text(TWO_ELEMENTS)
+    out = tmp_path / "two"
+    assert main(["frc", "--config", str(cfg), "--from", "0.8", "--to", "1.2",
+                 "--max-points", "12", "--out", str(out)]) == 0
+    rows = read_csv(out / "frc.csv")
+    head = list(rows[0])
+    assert head[:11] == ["omega", "omega_mesh", "amplitude", "q_max", "q_min", "q_mean",
+                         "rms_dte_m", "stable", "impact", "max_multiplier", "branch"]
+    assert {"q2_max", "q2_min", "q2_mean", "impact2"} <= set(head)
+    assert all(r["omega_mesh"] == "" and r["rms_dte_m"] == "" for r in rows)
+    # the element-2 columns are q2 = x1 - x2 of an independent solve at the same W
+    r = rows[len(rows) // 2]
+    system = load_config(cfg).system
+    sol = g.solve_periodic(system, float(r["omega"]), 15)
+    t = np.linspace(0.0, 2 * np.pi / float(r["omega"]), 4097)
+    q2 = sol.q(t, 1)
+    assert float(r["q2_max"]) == pytest.approx(q2.max(), abs=1e-6)
+    assert float(r["q2_min"]) == pytest.approx(q2.min(), abs=1e-6)
+    assert float(r["q_max"]) == pytest.approx(sol.q(t, 0).max(), abs=1e-6)

@@ -215,9 +215,12 @@ def write_report(root: Path, settings: PaperSettings, state: dict[str, Any]) -> 
     for stage in plan:
         rec = state.get("stages", {}).get(stage.key, {})
         blocks.append(Heading(f"{stage.figure}: {stage.caption}", 3))
-        argv = " ".join(stage.argv) if stage.argv else "(in-process timing stage)"
-        blocks.append(Para(f"Folder `{stage.key}/`; command `geardyn {argv} --out "
-                           f"DIR/{stage.key}`; status {rec.get('status', 'not run')}"
+        if stage.argv:
+            how = f"command `geardyn {' '.join(stage.argv)} --out DIR/{stage.key}`"
+        else:
+            fn = "timing_stage" if stage.kind == "timing" else "sweep_stage"
+            how = f"computed in-process by `geardyn.paper.run.{fn}`"
+        blocks.append(Para(f"Folder `{stage.key}/`; {how}; status {rec.get('status', 'not run')}"
                            + (f" in {rec['seconds']:.1f} s" if rec.get("seconds") else "")
                            + "."))
         if (root / stage.key / stage.png).is_file() and stage.kind != "timing":
