@@ -15,6 +15,13 @@
    frequency resolution (150 base periods per frequency, 140 transient, the state carried
    over); both find the jumps.
 
+4. Table 1 as printed (torque fluctuation f0 = 1: the base frequency is the rotation, the
+   mesh its 20th harmonic), omega 0.1..0.6 with the CLI's default 300 harmonics (15 per mesh
+   harmonic) and Floquet stability: points, seconds, per point; the structured solves
+   preconditioned by a reference point's factorisation (the default) against direct
+   factorisations at every solve (the method before), with the largest difference between
+   the two curves.
+
 Run: ``python benchmarks/bench_frc.py`` (Markdown tables on stdout; ``--quick`` skips 3).
 """
 
@@ -168,9 +175,53 @@ def main() -> None:
           "continuation the sweep cannot follow the curve through its folds and lands on "
           "another branch there; the difference on the same branch is the AFT sampling error "
           "of the kinked dead zone vs the exact integrals)")
+    _torque_fluctuation_table()
     if quick:
         return
     _sweep_table()
+
+
+F0_RANGE = (0.1, 0.6)
+F0_HARMONICS = 300
+
+
+def _torque_fluctuation_table() -> None:
+    import scipy.linalg  # noqa: F401 - its BLAS loaded before the thread limit, so covered
+
+    from geardyn.continuation.driver import Continuation
+
+    gs = g.preset("table1").to_system()
+    Wa, Wb = gs.base_frequency(F0_RANGE[0]), gs.base_frequency(F0_RANGE[1])
+    rows, branches = [], {}
+    with threadpool_limits(1):
+        frequency_response(gs.system, Wa, gs.base_frequency(F0_RANGE[0] + 0.005), F0_HARMONICS)
+        for name in ("preconditioned (default)", "direct factorisations (before)"):
+            anchored = Continuation._anchored
+            if name.startswith("direct"):
+                Continuation._anchored = lambda self: False
+            try:
+                t, br = timed(lambda: frequency_response(gs.system, Wa, Wb, F0_HARMONICS), 1)
+            finally:
+                Continuation._anchored = anchored
+            branches[name] = br
+            unstable = int(np.sum(~br.stable()))
+            rows.append((name, len(br.points), F0_HARMONICS, f"{t:.2f} s",
+                         f"{1e3 * t / len(br.points):.1f} ms", unstable, br.stop_reason))
+    a, b = branches.values()
+    n = min(len(a.points), len(b.points))
+    pairs = list(zip(a.points[:n], b.points[:n], strict=True))
+    dA = max(float(np.max(np.abs(p.A - q.A))) for p, q in pairs)
+    scale = max(float(np.max(np.abs(q.A))) for q in b.points)
+    dmu = max(abs(p.stability.max_modulus - q.stability.max_modulus)
+              for p, q in pairs)
+    print("\n## Table 1 with torque fluctuation (f0 = 1), omega 0.1..0.6, with Floquet\n")
+    print("| solves | points | harmonics | compute | per point | unstable points | "
+          "stop |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(str(c) for c in r) + " |")
+    print(f"\nlargest difference between the two curves: coefficients {dA / scale:.1e} "
+          f"(relative), largest multiplier modulus {dmu:.1e}")
 
 
 def _sweep_table() -> None:

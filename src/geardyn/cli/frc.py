@@ -282,7 +282,8 @@ def _saved_states(out, journal) -> dict:
     for rec in records[1:]:
         st = states.setdefault((rec["k"], rec["b"]), {"points": [], "special_points": [],
                                                       "rows": [], "next_ds": None,
-                                                      "stop_reason": None, "direction": None})
+                                                      "stop_reason": None, "direction": None,
+                                                      "reference_index": None})
         if "end" in rec:
             st["stop_reason"] = rec["end"]
             continue
@@ -290,6 +291,7 @@ def _saved_states(out, journal) -> dict:
         st["points"].append(state["point"])
         st["special_points"] += state["special"]
         st["next_ds"] = state["next_ds"]
+        st["reference_index"] = state.get("reference_index")
         st["rows"].append(rec["row"])
         st["direction"] = rec.get("dir")
     return {k: v for k, v in states.items() if v["points"]}
@@ -298,7 +300,24 @@ def _saved_states(out, journal) -> dict:
 def _compute(problem, args, specs, out, progress) -> dict:
     """All curves; every point goes to the journal as it is found, every finished curve to
     the checkpoint. ``progress`` holds the finished curves and the rows of the current one
-    (what an interruption keeps)."""
+    (what an interruption keeps).
+
+    Runs with one BLAS thread: the factorisations here are at most a few hundred unknowns,
+    too small to gain from threads, and on a busy machine a threaded BLAS spins and waits
+    (the 300-harmonic Table 1 curve took 31 s with two threads, 8.6 s with one)."""
+    from threadpoolctl import threadpool_limits
+
+    from geardyn.harmonic.newton import STRUCTURED_MIN_HARMONICS
+
+    if problem.basis().n_harmonics >= STRUCTURED_MIN_HARMONICS:
+        # the structured solves factorise with scipy's own BLAS: load it now, so that the
+        # limit covers it (a library loaded later keeps its default thread count)
+        import scipy.linalg  # noqa: F401
+    with threadpool_limits(limits=1):
+        return _compute_curves(problem, args, specs, out, progress)
+
+
+def _compute_curves(problem, args, specs, out, progress) -> dict:
     from geardyn.continuation.frc import default_options, frequency_response, parameter_response
     from geardyn.errors import ConfigError, ConvergenceError, NumericalError
 
@@ -359,7 +378,7 @@ def _compute(problem, args, specs, out, progress) -> dict:
                 rows += st["rows"]
                 progress["restored"] += len(st["rows"])
                 resume = {k: st[k] for k in ("points", "special_points", "next_ds",
-                                             "stop_reason", "direction")}
+                                             "stop_reason", "direction", "reference_index")}
             n_special = [len(st["special_points"]) if st else 0]
 
             def record_point(cont, p):

@@ -19,6 +19,11 @@ import numpy as np
 from geardyn.errors import ConvergenceError, require
 from geardyn.harmonic.solution import PeriodicSolution
 
+#: a preconditioned (GMRES) structured solve needing more Krylov iterations than this moves
+#: the reference factorisation to the current step's start point (a refresh costs about as
+#: much as 20-30 iterations with hundreds of harmonics)
+REFRESH_ITERATIONS = 8
+
 
 @dataclass(frozen=True)
 class ContinuationOptions:
@@ -126,9 +131,17 @@ class Continuation:
         #: the special points it is the whole state a resumed run needs)
         self.next_ds = options.ds
         self._restored: str | None = None
+        #: index of the branch point whose bordered capacitance LU preconditions the
+        #: structured (Woodbury) solves of the current steps: part of the saved state, so a
+        #: resumed run solves with the very same preconditioner (``None``: the next step's
+        #: start point)
+        self.reference_index: int | None = None
+        self._reference: tuple | None = None  # (index, LU factors or None)
+        self._anchor: BranchPoint | None = None  # start point of the current step
 
     def restore(self, points: list[BranchPoint], special_points: list[SpecialPoint],
-                next_ds: float, stop_reason: str | None = None) -> None:
+                next_ds: float, stop_reason: str | None = None,
+                reference_index: int | None = None) -> None:
         """Continue from saved state instead of starting: ``points`` (the last one is the
         point the next step leaves from; it needs its solution and stability), the special
         points found so far and the step ``next_ds``. With ``stop_reason`` the branch is
@@ -139,6 +152,8 @@ class Continuation:
         self.special_points = list(special_points)
         self.next_ds = float(next_ds)
         self._restored = stop_reason or ""
+        self.reference_index = reference_index
+        self._reference = None
 
     # -- linear algebra of the augmented system -----------------------------------------------
     def _dot(self, y1: np.ndarray, y2: np.ndarray) -> float:
@@ -154,7 +169,7 @@ class Continuation:
                   rhs: np.ndarray) -> np.ndarray:
         """Solve ``[[JA, Jl], [row, corner]] y = rhs`` (the pseudo-arclength system)."""
         if not isinstance(JA, np.ndarray):
-            return JA.solve_bordered(Jl, row, corner, rhs)
+            return self._structured_bordered(JA, Jl, row, corner, rhs)
         from geardyn.harmonic import _kernels as kn
 
         args = [np.ascontiguousarray(a, dtype=float) for a in (JA, Jl, row)]
@@ -168,6 +183,47 @@ class Continuation:
             Z[n, :n] = row
             Z[n, n] = corner
             return np.linalg.lstsq(Z, rhs, rcond=None)[0]
+
+    def _structured_bordered(self, JA, Jl, row, corner, rhs) -> np.ndarray:
+        """Bordered solve with a structured Jacobian: GMRES preconditioned by the reference
+        point's factorisation when there is one (refreshed at the step's start point when
+        it no longer converges), else (or when that fails too) the direct solve."""
+        if getattr(JA, "prefers_preconditioning", False) and self._anchored():
+            for refresh in (False, True):
+                if refresh:
+                    if self.reference_index == self._anchor.index:
+                        break
+                    self.reference_index = self._anchor.index
+                factor = self._reference_factor()
+                if factor is None:
+                    break
+                info: dict = {}
+                x = JA.solve_bordered(Jl, row, corner, rhs, factor=factor, info=info)
+                if x is not None:
+                    if info.get("iterations", 0) > REFRESH_ITERATIONS:
+                        # the reference has drifted: the next solves use this step's start
+                        self.reference_index = self._anchor.index
+                    return x
+        return JA.solve_bordered(Jl, row, corner, rhs)
+
+    def _anchored(self) -> bool:
+        a = self._anchor
+        return (a is not None and 0 <= a.index < len(self.points)
+                and self.points[a.index] is a)
+
+    def _reference_factor(self):
+        """LU factors of the bordered capacitance at the reference point (built from that
+        point alone: its coefficients, parameter and tangent), ``None`` if singular."""
+        if self.reference_index is None or not 0 <= self.reference_index < len(self.points):
+            self.reference_index = self._anchor.index
+        idx = self.reference_index
+        if self._reference is None or self._reference[0] != idx:
+            r = self.points[idx]
+            _, JA, Jl = self._linearize(r.A, r.lam)
+            factor = (JA.bordered_factor(Jl, self.wA * r.tangent[:-1], float(r.tangent[-1]))
+                      if hasattr(JA, "bordered_factor") else None)
+            self._reference = (idx, factor)
+        return self._reference[1]
 
     def _tangent(self, JA, Jl: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
         n = Jl.shape[0]
@@ -226,6 +282,7 @@ class Continuation:
 
     def step_from(self, p: BranchPoint, ds: float) -> tuple[BranchPoint | None, int]:
         """Predictor-corrector step of arclength ``ds`` from ``p`` (no acceptance tests)."""
+        self._anchor = p
         y0 = np.concatenate([p.A, [p.lam]])
         y_pred = y0 + ds * p.tangent
         y, it, ok, (R, JA, Jl) = self.correct(y_pred, p.tangent)

@@ -125,18 +125,21 @@ def restore_special(problem, rec: dict) -> SpecialPoint:
 
 def restore(cont, state: dict) -> None:
     """Put ``cont`` (a fresh :class:`Continuation`) in the saved ``state``: ``points`` and
-    ``special_points`` (records), ``next_ds`` and ``stop_reason`` (``None`` while running)."""
+    ``special_points`` (records), ``next_ds``, ``stop_reason`` (``None`` while running) and
+    ``reference_index`` (the preconditioner's point; absent: the next step's start)."""
     problem = cont.problem
     cont.restore([restore_point(problem, r) for r in state["points"]],
                  [restore_special(problem, r) for r in state["special_points"]],
-                 state["next_ds"], state.get("stop_reason"))
+                 state["next_ds"], state.get("stop_reason"), state.get("reference_index"))
 
 
 def state_record(cont, p: BranchPoint, n_special: int) -> dict:
     """Record of the state after point ``p``: the point and the special points found since
     the first ``n_special``."""
+    ref = getattr(cont, "reference_index", None)
     return {"point": point_record(p), "next_ds": float(cont.next_ds),
-            "special": [special_record(s) for s in cont.special_points[n_special:]]}
+            "special": [special_record(s) for s in cont.special_points[n_special:]],
+            "reference_index": None if ref is None else int(ref)}
 
 
 # -- the file ---------------------------------------------------------------------------------

@@ -113,6 +113,18 @@ class ParameterProblem:
         Rm = self.problem(lam - h).residual(A, self.omega_base)
         return R, JA, (Rp - Rm) / (2 * h)
 
+    def linearize(self, A: np.ndarray, lam: float):
+        """:meth:`evaluate` for the solver: with many harmonics ``dR/dA`` is a structured
+        (Woodbury) Jacobian instead of a dense array."""
+        hb = self.problem(lam)
+        if not use_structured(hb.system, self.basis):
+            return self.evaluate(A, lam)
+        R, jac, _, _ = hb.evaluate_structured_full(A, self.omega_base)
+        h = self.rel_step * max(1.0, abs(lam))
+        Rp = self.problem(lam + h).residual(A, self.omega_base)
+        Rm = self.problem(lam - h).residual(A, self.omega_base)
+        return R, jac, (Rp - Rm) / (2 * h)
+
     def scale(self, A: np.ndarray, lam: float) -> float:
         return self.problem(lam).scale(A, self.omega_base)
 

@@ -375,7 +375,8 @@ class HBProblem:
             s.mass, s.damping, s.stiffness, [e.load for e in self.elements],
             [e.coordinate for e in self.elements], [float(e.stiffness[0]) for e in self.elements],
             lambda: [self._product_matrix(c) for c in stiffs], self.basis.frequency(omega),
-            self.basis.n_harmonics)
+            self.basis.n_harmonics,
+            stiffs=stiffs if self.method == "exact" else None)  # one-sided 0..2N
         return R, jac, dLA - dP, segments
 
     def scale(self, A: np.ndarray, omega: float) -> float:
