@@ -1,10 +1,12 @@
 """Bifurcation-sweep throughput: integrated base periods per second per core, and scaling.
 
 Usage: ``python benchmarks/bench_bifurcation.py [--values N] [--scaling-values N]
-[--omega W] [--jobs J] [--quick]``
+[--omega W] [--jobs J] [--steps-per-period N] [--quick] [--json]``
 
 Case: the seed pair ``GearPair()`` (Table 1, torque fluctuation on: the base is the rotation,
-the mesh its 20th harmonic, about 20 000 Newmark steps per base period at ``omega = 0.3``),
+the mesh its 20th harmonic; 9 984 Newmark steps per base period at ``omega = 0.3``, the
+recording default of 400 steps per fastest period, see ``geardyn.analysis.poincare`` for its
+measured accuracy),
 a ``fresh`` sweep of ``c0`` over [0.1, 3] with 300 transient + 100 recorded base periods per
 value, the Lyapunov exponent on (tangent dynamics over the recorded periods), every chunk saved
 to a temporary folder as the CLI does. Rows:
@@ -16,16 +18,20 @@ to a temporary folder as the CLI does. Rows:
   the issue sets (``400 values x (300 + 100) periods``, aim ~20 s on 2 cores).
 
 Throughput is base periods integrated (transient included) per wall-clock second, and per
-core. The machine's load average is printed: other processes on the cores slow every row.
+core; every row is the median of ``--repeats`` runs (3), with the fastest in brackets, and the
+CPU seconds the workers used (``/proc/PID/stat``), whose ratio to the wall time shows how much
+of the cores the sweep had when other processes ran. The machine's load average is printed:
+other processes on the cores slow every row.
 Kernels are compiled (or loaded from numba's cache) before timing, in this process and in the
-workers.
+workers. ``--json`` adds one line ``{"bench": "bifurcation", ...}`` (``benchmarks/run_all.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import platform
+import statistics
+import sys
 import tempfile
 import time
 
@@ -37,19 +43,129 @@ from geardyn.analysis.poincare import RecordSettings, steps_and_samples
 from geardyn.sweeps.executor import ProcessExecutor, SerialExecutor, cpu_count
 from geardyn.sweeps.store import ChunkStore
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import emit_json, header, load_average  # noqa: E402
+
 
 def plan_for(n_values: int, omega: float, settings: RecordSettings) -> SweepPlan:
+    """A fresh ``c0`` sweep over [0.1, 3] of ``GearPair()`` at ``omega``."""
     spec = parameter(GearPair(), "c0", omega)
     return SweepPlan(spec, tuple(np.linspace(0.1, 3.0, n_values)), mode="fresh",
                      settings=settings)
 
 
-def timed(plan: SweepPlan, executor) -> tuple[float, int]:
+def _cpu_seconds(pids: list[int] | None) -> float:
+    """CPU seconds (user + system) used so far by ``pids`` (``None``: this process)."""
+    if pids is None:
+        t = os.times()
+        return t.user + t.system
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+    return total
+
+
+def _worker_pids(executor) -> list[int] | None:
+    pool = getattr(executor, "_pool", None)
+    procs = getattr(pool, "_processes", None) if pool is not None else None
+    return sorted(procs) if procs else None
+
+
+def timed(plan: SweepPlan, executor, pids: list[int] | None = None) -> tuple[float, int, float]:
+    """(wall seconds, Newmark steps, CPU seconds of the workers, or of this process)."""
     with tempfile.TemporaryDirectory() as d:
+        c0 = _cpu_seconds(pids)
         t0 = time.perf_counter()
         res = run_sweep(plan, executor=executor, store=ChunkStore(d, f"{id(plan):064x}"))
         wall = time.perf_counter() - t0
-    return wall, sum(p.steps for p in res.points)
+        cpu = _cpu_seconds(pids) - c0
+    return wall, sum(p.steps for p in res.points), cpu
+
+
+def _repeat(plan: SweepPlan, executor, repeats: int, pids: list[int] | None) -> dict:
+    runs = [timed(plan, executor, pids) for _ in range(repeats)]
+    walls = sorted(r[0] for r in runs)
+    med = statistics.median(walls)
+    return {"wall_s": med, "wall_min_s": walls[0], "walls_s": [r[0] for r in runs],
+            "steps": runs[0][1], "cpu_s": statistics.median(r[2] for r in runs)}
+
+
+def run(quick: bool = False, values: int = 400, scaling_values: int = 40, omega: float = 0.3,
+        jobs: int | None = None, steps_per_period: int | None = None,
+        repeats: int | None = None) -> dict:
+    if quick:
+        values, scaling_values = 40, 8
+    repeats = repeats or (1 if quick else 3)
+    jobs = jobs or cpu_count()
+    settings = RecordSettings(transient=300, record=100, steps_per_period=steps_per_period)
+    periods = settings.transient + settings.record
+    gs = GearPair().to_system()
+    W = gs.base_frequency(omega)
+    nsp, m = steps_and_samples(gs.system, W, settings)
+    out: dict = {"bench": "bifurcation", "quick": quick, "omega": omega, "W": W,
+                 "steps_per_period": nsp, "samples_per_period": m, "repeats": repeats,
+                 "periods_per_value": periods, "load_before": load_average()}
+    warm = RecordSettings(transient=2, record=4)
+    run_sweep(plan_for(2, omega, warm))  # compile
+    rows = []
+    small = plan_for(scaling_values, omega, settings)
+    rows.append(("1 worker, this process", 1, scaling_values,
+                 _repeat(small, SerialExecutor(), repeats, None)))
+    for n in (1, 2):
+        pool = ProcessExecutor(n)
+        try:
+            # warm the workers (interpreter start, imports, numba cache) outside the timing
+            timed(plan_for(2 * n, omega, warm), pool)
+            rows.append((f"{n} worker{'s' if n > 1 else ''}, process pool", n, scaling_values,
+                         _repeat(small, pool, repeats, _worker_pids(pool))))
+        finally:
+            pool.close()
+    pool = ProcessExecutor(jobs)
+    try:
+        timed(plan_for(2 * jobs, omega, warm), pool)
+        target = plan_for(values, omega, settings)
+        rows.append((f"target: {jobs} workers", jobs, values,
+                     _repeat(target, pool, repeats, _worker_pids(pool))))
+    finally:
+        pool.close()
+    base = rows[1][3]["wall_s"] / rows[1][2]  # 1-worker pool: seconds per value
+    out["rows"] = [
+        {"run": label, "workers": n, "values": v, "base_periods": v * periods,
+         **r, "periods_per_s": v * periods / r["wall_s"],
+         "periods_per_s_per_core": v * periods / r["wall_s"] / n,
+         "periods_per_cpu_s": v * periods / r["cpu_s"] if r["cpu_s"] > 0 else None,
+         "msteps_per_s_per_core": r["steps"] / r["wall_s"] / n / 1e6,
+         "speedup_vs_1_worker": base / (r["wall_s"] / v)}
+        for label, n, v, r in rows]
+    out["target_wall_s"] = rows[-1][3]["wall_s"]
+    out["values_per_chunk"] = target.values_per_chunk
+    out["chunks"] = target.n_chunks()
+    out["load_after"] = load_average()
+    return out
+
+
+def report(res: dict) -> None:
+    print(f"GearPair() at omega = {res['omega']} (W = {res['W']:.4g}), c0 in [0.1, 3], fresh, "
+          f"{res['periods_per_value']} base periods per value (300 transient + 100 recorded), "
+          f"{res['steps_per_period']} Newmark steps per period, {res['samples_per_period']} "
+          f"samples per period, Lyapunov on; load average {res['load_before']:.2f} before\n")
+    print(f"median of {res['repeats']} repeat(s) (min in brackets); CPU s: user + system "
+          f"time of the workers (of this process for the serial row) over the run\n")
+    print("| run | workers | values | base periods | wall [s] | periods/s | periods/s/core "
+          "| M steps/s/core | speedup vs 1 worker | CPU [s] | periods per CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in res["rows"]:
+        pc = r["periods_per_cpu_s"]
+        print(f"| {r['run']} | {r['workers']} | {r['values']} | {r['base_periods']} | "
+              f"{r['wall_s']:.2f} ({r['wall_min_s']:.2f}) | {r['periods_per_s']:.0f} | "
+              f"{r['periods_per_s_per_core']:.0f} | {r['msteps_per_s_per_core']:.1f} | "
+              f"{r['speedup_vs_1_worker']:.2f} | {r['cpu_s']:.2f} | "
+              f"{'' if pc is None else f'{pc:.0f}'} |")
+    print(f"\nload average {res['load_after']:.2f} after the run; chunking "
+          f"{res['values_per_chunk']} value(s) per chunk, {res['chunks']} chunks")
 
 
 def main() -> None:
@@ -59,58 +175,21 @@ def main() -> None:
                     help="values of the 1-vs-2-worker rows")
     ap.add_argument("--omega", type=float, default=0.3, help="w1/w0 (dimensionless)")
     ap.add_argument("--jobs", type=int, default=None, help="workers of the target row")
+    ap.add_argument("--steps-per-period", type=int, default=None,
+                    help="Newmark steps per base period (default: the recording default; "
+                    "19968 = the earlier 800 per fastest period)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="repeats of every row (default 3, --quick 1); the median is shown")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: 8 scaling values, 40 target values")
+    ap.add_argument("--json", action="store_true", help="also print one JSON line")
     args = ap.parse_args()
-    if args.quick:
-        args.values, args.scaling_values = 40, 8
-    jobs = args.jobs or cpu_count()
-    settings = RecordSettings(transient=300, record=100)
-    periods = settings.transient + settings.record
-    gs = GearPair().to_system()
-    W = gs.base_frequency(args.omega)
-    nsp, m = steps_and_samples(gs.system, W, settings)
-    print(f"python {platform.python_version()} on {platform.machine()}, {cpu_count()} cores, "
-          f"load average {os.getloadavg()[0]:.2f} before the run")
-    print(f"GearPair() at omega = {args.omega} (W = {W:.4g}), c0 in [0.1, 3], fresh, "
-          f"{settings.transient} + {settings.record} base periods per value, {nsp} Newmark "
-          f"steps per period, {m} samples per period, Lyapunov on\n")
-
-    run_sweep(plan_for(2, args.omega, RecordSettings(transient=2, record=4)))  # compile
-    rows = []
-    small = plan_for(args.scaling_values, args.omega, settings)
-    wall, steps = timed(small, SerialExecutor())
-    rows.append(("1 worker, this process", 1, args.scaling_values, wall, steps))
-    for n in (1, 2):
-        pool = ProcessExecutor(n)
-        try:
-            # warm the workers (interpreter start, imports, numba cache) outside the timing
-            timed(plan_for(2 * n, args.omega, RecordSettings(transient=2, record=4)), pool)
-            wall, steps = timed(small, pool)
-        finally:
-            pool.close()
-        rows.append((f"{n} worker{'s' if n > 1 else ''}, process pool", n,
-                     args.scaling_values, wall, steps))
-    pool = ProcessExecutor(jobs)
-    try:
-        timed(plan_for(2 * jobs, args.omega, RecordSettings(transient=2, record=4)), pool)
-        target = plan_for(args.values, args.omega, settings)
-        wall, steps = timed(target, pool)
-    finally:
-        pool.close()
-    rows.append((f"target: {jobs} workers", jobs, args.values, wall, steps))
-
-    base = rows[1][3] / rows[1][2]  # 1-worker pool: seconds per value
-    print("| run | workers | values | base periods | wall [s] | periods/s | periods/s/core "
-          "| M steps/s/core | speedup vs 1 worker |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for label, n, values, wall, steps in rows:
-        p = values * periods
-        speed = base / (wall / values)
-        print(f"| {label} | {n} | {values} | {p} | {wall:.2f} | {p / wall:.0f} | "
-              f"{p / wall / n:.0f} | {steps / wall / n / 1e6:.1f} | {speed:.2f} |")
-    print(f"\nload average {os.getloadavg()[0]:.2f} after the run; chunking "
-          f"{target.values_per_chunk} value(s) per chunk, {target.n_chunks()} chunks")
+    print(header("bench_bifurcation"))
+    res = run(args.quick, args.values, args.scaling_values, args.omega, args.jobs,
+              args.steps_per_period, args.repeats)
+    report(res)
+    if args.json:
+        emit_json(res)
 
 
 if __name__ == "__main__":

@@ -40,17 +40,21 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import statistics
+import sys
 import time
 import warnings
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 import geardyn as g
 from geardyn.harmonic.basis import HarmonicBasis
 from geardyn.integrate import default_steps_per_period, simulate, steady_state
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import emit_json, header, load_average, pinned_blas  # noqa: E402
 
 HB_LADDER = (15, 20, 30, 40, 50, 60, 80)  # harmonics per mesh harmonic
 NM_LADDER = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)  # x default steps per period
@@ -221,14 +225,21 @@ def main() -> None:
                     "tens of minutes)")
     ap.add_argument("--ct", type=float, nargs="*", default=[500.0, 100.0, 20.0, 5.0])
     ap.add_argument("--f0", type=float, nargs="*", default=[0.0, 1.0])
+    ap.add_argument("--quick", action="store_true",
+                    help="f0 = 0 at ct = 500 and 20 only, 3 repeats")
+    ap.add_argument("--json", action="store_true", help="also print one JSON line")
     args = ap.parse_args()
+    if args.quick:
+        args.f0, args.ct, args.repeats = [0.0], [500.0, 20.0], 3
+    print(header("bench_steady_state"))
+    load_before = load_average()
     print(f"python {platform.python_version()} on {platform.machine()} "
           f"({platform.processor() or 'cpu'}), BLAS pinned to 1 thread, median of "
           f"{args.repeats}; omega = w1/w0 = {args.omega}, target {args.target:g} of "
           f"peak-to-peak\n")
     rows = []
     skipped: list[tuple[float, float]] = []
-    with threadpool_limits(limits=1):
+    with pinned_blas():
         warm = Case(0.0, 500.0, args.omega)  # compile / load every kernel once
         warm.hb_solve(5)
         warm.nm_steady(warm.nsp0, 1e-6, True)
@@ -280,6 +291,16 @@ def main() -> None:
               f"{r['nm_contraction']:.3g} per period); IHBM = {r['hb_it']} Newton "
               f"iterations x {r['hb_s'] / max(r['hb_it'], 1) * 1e3:.3g} ms at {r['hb_N']} "
               f"harmonics ({r['hb_msg']}); reference {fmt_time(r['ref_s'])}")
+    if args.json:
+        keys = ("f0", "ct", "W", "hb_N", "hb_it", "hb_err", "hb_s", "nm_nsp", "nm_periods",
+                "nm_err", "nm_s", "warm_s", "warm_it", "d_hb_N", "d_hb_s", "d_hb_err",
+                "d_nm_s", "d_nm_err", "d_nm_periods")
+        emit_json({"bench": "steady_state", "quick": args.quick, "omega": args.omega,
+                   "target": args.target, "repeats": args.repeats,
+                   "load_before": load_before, "load_after": load_average(),
+                   "rows": [{**{k: r[k] for k in keys}, "ratio": r["nm_s"] / r["hb_s"],
+                             "ratio_defaults": r["d_nm_s"] / r["d_hb_s"]} for r in rows],
+                   "skipped": [{"f0": f0, "ct": ct} for f0, ct in skipped]})
 
 
 if __name__ == "__main__":

@@ -11,9 +11,28 @@ seed Figs. 5a, 6a, 7a and of the basins of attraction.
 Step and sample counts. ``m`` waveform samples per period (default :func:`default_samples`:
 the power of two >= ``4 (H + 1)``, at least 32, with ``H`` the highest excitation harmonic:
 128 for the seed pair with its mesh at the 20th harmonic, so the mesh line and its first
-harmonic are resolved). The Newmark step count per period is the integrator's default
-(:func:`geardyn.integrate.newmark.default_steps_per_period`, 800 steps per fastest period)
-rounded up to a multiple of ``m`` so that every sample falls on a step.
+harmonic are resolved). The Newmark step count per period is :func:`default_record_steps`,
+``ceil(400 max(1, H, w_max / W))`` (:data:`RECORD_STEPS_PER_FASTEST_PERIOD` = 400 steps in the
+period of the fastest time scale, half the 800 of the integrator's own default
+:func:`geardyn.integrate.newmark.default_steps_per_period`), rounded up to a multiple of ``m``
+so that every sample falls on a step.
+
+Why 400 and not 800 (``scripts/steps_convergence.py``, 300 + 100 periods from the static
+equilibrium, compared with 3200 steps per fastest period). The error of the scheme is second
+order in the step, and a Poincare diagram needs its points to a fraction of
+``ClassifyOptions.period_tol = 1e-3`` of the motion's scale, not to 1e-8:
+
+* seed pair ``GearPair()`` at ``omega = 0.3``, ``c0 = 0.1, 0.5, 1, 2, 3`` (9 984 instead of
+  19 968 steps per base period): largest Poincare difference 1.1e-6 to 5.4e-6 of ``ptp(q)``
+  (800: 2.7e-8 to 1.8e-6), ``lambda T = -46.826`` against ``-46.827`` (2e-5 relative);
+* 1-DOF backlash oscillator (``zeta = 0.05``, ``f0 = f1 = 0.2``): at ``W = 0.45`` (period 1,
+  near grazing) 3.0e-5 of ``ptp(q)`` and ``lambda T`` within 0.6 % (800: 7.9e-6, 0.16 %); at
+  ``W = 0.6`` (double-sided impacts) 7.9e-6 and 0.005 %;
+* chaotic oscillator (``f1 = 0.6``, ``W = 1``): the class and ``lambda T`` (0.54 at 400, 0.52
+  at 800, 0.54 at 3200) agree to the scatter of a 100-period average.
+
+Every class is the same as at 3200 and the differences are 30 to 1000 times below
+``period_tol``; the integration costs half. Pass ``steps_per_period`` for a finer step.
 """
 
 from __future__ import annotations
@@ -27,13 +46,17 @@ from geardyn.errors import require
 from geardyn.integrate._excitation import static_equilibrium
 from geardyn.integrate.newmark import (
     NewmarkOptions,
-    default_steps_per_period,
+    highest_natural_frequency,
     prepare,
     run_newmark,
 )
 from geardyn.integrate.response import RecordPlan
 from geardyn.integrate.tangent import run_tangent, sample_coordinate
 from geardyn.model.system import System
+
+#: Newmark steps in the period of the fastest time scale when recording an attractor (module
+#: docstring: measured accuracy of this choice)
+RECORD_STEPS_PER_FASTEST_PERIOD = 400
 
 
 def _int(value: object, name: str, lo: int) -> int:
@@ -85,11 +108,19 @@ def default_samples(system: System) -> int:
     return 1 << (need - 1).bit_length()
 
 
+def default_record_steps(system: System, omega: float) -> int:
+    """``ceil(400 max(1, H, w_max / W))`` Newmark steps per base period (module docstring):
+    ``H`` the highest excitation harmonic, ``w_max`` the highest natural frequency with every
+    element in contact at its peak stiffness."""
+    fastest = max(1.0, float(system.max_harmonic()), highest_natural_frequency(system) / omega)
+    return int(math.ceil(RECORD_STEPS_PER_FASTEST_PERIOD * fastest))
+
+
 def steps_and_samples(system: System, omega: float, settings: RecordSettings
                       ) -> tuple[int, int]:
     """``(N, m)``: Newmark steps and waveform samples per period, ``m`` dividing ``N``."""
     m = settings.samples_per_period or default_samples(system)
-    n = settings.steps_per_period or default_steps_per_period(system, omega)
+    n = settings.steps_per_period or default_record_steps(system, omega)
     # round up, never down: the step only gets finer
     return int(math.ceil(n / m) * m), int(m)
 
@@ -203,5 +234,5 @@ def record_attractor(
     )
 
 
-__all__ = ["AttractorRecord", "RecordSettings", "default_samples", "record_attractor",
-           "steps_and_samples"]
+__all__ = ["RECORD_STEPS_PER_FASTEST_PERIOD", "AttractorRecord", "RecordSettings",
+           "default_record_steps", "default_samples", "record_attractor", "steps_and_samples"]

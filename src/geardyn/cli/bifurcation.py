@@ -52,8 +52,9 @@ def add_record_options(parser: argparse.ArgumentParser) -> None:
                    help="base periods recorded per point: one Poincare point each "
                    "(default 100, at least 4)")
     g.add_argument("--steps-per-period", metavar="N", type=common.positive_int,
-                   help="Newmark steps per base period (default: 800 per fastest period, "
-                   "rounded up to a multiple of the samples)")
+                   help="Newmark steps per base period (default: 400 per fastest period, "
+                   "rounded up to a multiple of the samples; converged to ~1e-5 of the "
+                   "motion's range, see analysis/poincare.py)")
     g.add_argument("--samples-per-period", metavar="M", type=common.positive_int,
                    help="waveform samples per base period for the spectrum (default: power "
                    "of two >= 4 (H + 1), at least 32; H the highest excitation harmonic)")

@@ -60,6 +60,13 @@ _MAX_PRECOMPUTED_ENTRIES = 2_000_000
 
 STATUS_OK, STATUS_BLOWUP = 0, 1
 
+#: numba fastmath flags of the scalar 2-DOF kernels: only ``contract`` (a multiply and an add
+#: may fuse into one FMA, rounded once); no reassociation, NaN and infinity semantics kept. With
+#: the sums of the step written as balanced trees this shortens the step's dependency chain:
+#: measured 14.2 -> 12.1 ns per step on the seed pair (Xeon 2.6 GHz); results change at the
+#: rounding level (4e-14 relative after 60 periods, the same contact-state iterations).
+_FMA = {"contract"}
+
 
 @dataclass(frozen=True)
 class NewmarkOptions:
@@ -443,15 +450,16 @@ def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varyin
     return status, step
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FMA)
 def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
                  load, coord, k0, gap, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es,
                  state_tol, max_iter, max_abs, rec_start, rec_stride, x_rec, v_rec,
                  x_poi, v_poi, counters):
     """The 2-DOF, 1-element, constant-stiffness case with every quantity in a scalar.
 
-    Same scheme and same arithmetic as :func:`_run_generic` (results agree to rounding); the
-    scalars let the compiler keep the state in registers.
+    Same scheme as :func:`_run_generic`, its sums written as balanced trees and compiled with
+    FMA contraction (:data:`_FMA`), so results agree with it to rounding; the scalars let the
+    compiler keep the state in registers.
     """
     nh = rot_c.size
     n_rec = x_rec.shape[1]
@@ -535,8 +543,8 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
                     F1 += fc1[j] * cr + fs1[j] * ci
                     F2 += fc2[j] * cr + fs2[j] * ci
                     E += ec[j] * cr + es[j] * ci
-            r1 = F1 + p11 * v1 + p12 * v2 + m11 * acc1 + m12 * acc2 - k11 * x1 - k12 * x2
-            r2 = F2 + p21 * v1 + p22 * v2 + m21 * acc1 + m22 * acc2 - k21 * x1 - k22 * x2
+            r1 = (F1 + (p11 * v1 + p12 * v2)) + ((m11 * acc1 + m12 * acc2) - (k11 * x1 + k12 * x2))
+            r2 = (F2 + (p21 * v1 + p22 * v2)) + ((m21 * acc1 + m22 * acc2) - (k21 * x1 + k22 * x2))
             un = w1 * x1 + w2 * x2 - E
             ok = False
             d1 = 0.0
@@ -550,7 +558,7 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
                     c = un - s * b
                     d1 -= c * g1[k]
                     d2 -= c * g2[k]
-                unew = un + w1 * d1 + w2 * d2
+                unew = un + (w1 * d1 + w2 * d2)
                 if s > 0:
                     ok = unew >= b - tol
                 elif s < 0:
@@ -584,8 +592,8 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
                 s, d1, d2 = bs, bd1, bd2
             nv1 = a1 * d1 - v1
             nv2 = a1 * d2 - v2
-            acc1 = a4 * d1 - a5 * v1 - acc1
-            acc2 = a4 * d2 - a5 * v2 - acc2
+            acc1 = a4 * d1 - (a5 * v1 + acc1)
+            acc2 = a4 * d2 - (a5 * v2 + acc2)
             v1, v2 = nv1, nv2
             x1 += d1
             x2 += d2

@@ -52,6 +52,7 @@ from numba import njit
 
 from geardyn.errors import IntegrationError, require
 from geardyn.integrate.newmark import (
+    _FMA,
     STATUS_BLOWUP,
     STATUS_OK,
     NewmarkOptions,
@@ -105,12 +106,13 @@ class TangentRun:
 # more than the arithmetic of a 2-DOF step).
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FMA)
 def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                      load, coord, k0, gap, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es,
                      state_tol, max_iter, max_abs, qvec, stride, tangent,
                      x_poi, v_poi, q_smp, dq_smp, u_ext, log_growth, counters):
-    """2-DOF, 1-element, constant stiffness: the arithmetic of ``_run_scalar2`` plus tangent."""
+    """2-DOF, 1-element, constant stiffness: the arithmetic of ``_run_scalar2`` (balanced sums,
+    FMA contraction) plus tangent."""
     nh = rot_c.size
     a1 = 2.0 / dt
     a4 = 4.0 / (dt * dt)
@@ -187,11 +189,18 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                 # deflection at the window start (E is at phase 0 here)
                 umin = w1 * x1 + w2 * x2 - E
                 umax = umin
+        # sample at jstep = 0, stride, 2 stride, ... (a countdown: an integer division per
+        # step measured several ns, the divider's throughput)
+        slot = pr * (nsp // stride)
+        left = 0
         for jstep in range(nsp):
-            if rec and jstep % stride == 0:
-                slot = pr * (nsp // stride) + jstep // stride
-                q_smp[slot] = qv1 * x1 + qv2 * x2
-                dq_smp[slot] = qv1 * v1 + qv2 * v2
+            if rec:
+                if left == 0:
+                    q_smp[slot] = qv1 * x1 + qv2 * x2
+                    dq_smp[slot] = qv1 * v1 + qv2 * v2
+                    slot += 1
+                    left = stride
+                left -= 1
             step += 1
             F1, F2, E = f01, f02, e0
             if jstep == nsp - 1:
@@ -210,8 +219,8 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                     F1 += fc1[j] * cr + fs1[j] * ci
                     F2 += fc2[j] * cr + fs2[j] * ci
                     E += ec[j] * cr + es[j] * ci
-            r1 = F1 + p11 * v1 + p12 * v2 + m11 * acc1 + m12 * acc2 - k11 * x1 - k12 * x2
-            r2 = F2 + p21 * v1 + p22 * v2 + m21 * acc1 + m22 * acc2 - k21 * x1 - k22 * x2
+            r1 = (F1 + (p11 * v1 + p12 * v2)) + ((m11 * acc1 + m12 * acc2) - (k11 * x1 + k12 * x2))
+            r2 = (F2 + (p21 * v1 + p22 * v2)) + ((m21 * acc1 + m22 * acc2) - (k21 * x1 + k22 * x2))
             un = w1 * x1 + w2 * x2 - E
             s_prev = s
             ok = False
@@ -227,7 +236,7 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                     c = un - s * b
                     d1 -= c * g1[k]
                     d2 -= c * g2[k]
-                unew = un + w1 * d1 + w2 * d2
+                unew = un + (w1 * d1 + w2 * d2)
                 if s > 0:
                     ok = unew >= b - tol
                 elif s < 0:
@@ -258,7 +267,7 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                 if best > 0.0:
                     unresolved += 1
                 s, d1, d2 = bs, bd1, bd2
-                unew = un + w1 * d1 + w2 * d2
+                unew = un + (w1 * d1 + w2 * d2)
             if tangent and s != s_prev:
                 # a kink inside the step: linearise piece by piece (module docstring)
                 tx1, tx2, tv1, tv2, ta1, ta2 = _kink_tangent2(
@@ -268,8 +277,8 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
             elif tangent:
                 # the same step linearised in the state s it ended in (module docstring)
                 k = s + 1
-                y1 = p11 * tv1 + p12 * tv2 + m11 * ta1 + m12 * ta2 - k11 * tx1 - k12 * tx2
-                y2 = p21 * tv1 + p22 * tv2 + m21 * ta1 + m22 * ta2 - k21 * tx1 - k22 * tx2
+                y1 = (p11 * tv1 + p12 * tv2) + ((m11 * ta1 + m12 * ta2) - (k11 * tx1 + k12 * tx2))
+                y2 = (p21 * tv1 + p22 * tv2) + ((m21 * ta1 + m22 * ta2) - (k21 * tx1 + k22 * tx2))
                 e1 = i11[k] * y1 + i12[k] * y2
                 e2 = i21[k] * y1 + i22[k] * y2
                 if s != 0:
@@ -278,15 +287,15 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                     e2 -= c * g2[k]
                 nt1 = a1 * e1 - tv1
                 nt2 = a1 * e2 - tv2
-                ta1 = a4 * e1 - a5 * tv1 - ta1
-                ta2 = a4 * e2 - a5 * tv2 - ta2
+                ta1 = a4 * e1 - (a5 * tv1 + ta1)
+                ta2 = a4 * e2 - (a5 * tv2 + ta2)
                 tv1, tv2 = nt1, nt2
                 tx1 += e1
                 tx2 += e2
             nv1 = a1 * d1 - v1
             nv2 = a1 * d2 - v2
-            acc1 = a4 * d1 - a5 * v1 - acc1
-            acc2 = a4 * d2 - a5 * v2 - acc2
+            acc1 = a4 * d1 - (a5 * v1 + acc1)
+            acc2 = a4 * d2 - (a5 * v2 + acc2)
             v1, v2 = nv1, nv2
             x1 += d1
             x2 += d2
@@ -437,9 +446,11 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
                         u += coord[e, j] * x[j]
                     umin[e] = u
                     umax[e] = u
+        slot = pr * m_per
+        left = 0
         for jstep in range(nsp):
-            if rec and jstep % stride == 0:
-                slot = pr * m_per + jstep // stride
+            if rec and left == 0:
+                left = stride
                 qa = 0.0
                 qb = 0.0
                 for i in range(n):
@@ -447,6 +458,9 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
                     qb += qvec[i] * v[i]
                 q_smp[slot] = qa
                 dq_smp[slot] = qb
+                slot += 1
+            if rec:
+                left -= 1
             step += 1
             if jstep == nsp - 1:
                 for j in range(nh):

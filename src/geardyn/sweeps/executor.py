@@ -57,6 +57,7 @@ class Executor(Protocol):
 def run_pinned(fn: Callable[[Any], Any], task: Any) -> Any:
     """``fn(task)`` with BLAS and OpenMP limited to one thread (small dense matrices only
     lose from threading; parallelism comes from independent tasks)."""
+    import scipy.linalg  # noqa: F401 - SciPy loads its own BLAS lazily: load it before limiting
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
