@@ -301,7 +301,86 @@ def test_help_does_not_import_heavy_libraries():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
+#: what the start-up of ``geardyn`` must not pay for before it needs it
+HEAVY = ("numpy", "matplotlib", "xarray", "dask", "distributed", "scipy", "numba", "pydantic",
+         "PIL")
+
+
+def _modules_after(code: str) -> dict:
+    """``sys.modules`` facts of a fresh interpreter after ``code`` (stdout discarded)."""
+    probe = textwrap.dedent("""\
+        import contextlib, io, json, sys
+        with contextlib.redirect_stdout(io.StringIO()):
+        {code}
+        print(json.dumps({{"top": sorted({{m.split(".")[0] for m in sys.modules}}),
+                          "all": sorted(sys.modules)}}))
+        """).format(code=textwrap.indent(textwrap.dedent(code), "    "))
+    out = subprocess.run([sys.executable, "-c", probe], check=True, timeout=120,
+                         capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_import_and_frc_help_do_not_import_heavy_libraries():
+    mods = _modules_after("import geardyn.cli.main\nimport geardyn.plots\n")
+    assert not set(HEAVY) & set(mods["top"]), set(HEAVY) & set(mods["top"])
+    mods = _modules_after("from geardyn.cli.main import main\n"
+                          "assert main(['frc', '--help']) == 0\n")
+    assert not set(HEAVY) & set(mods["top"]), set(HEAVY) & set(mods["top"])
+
+
+def test_a_named_command_imports_only_its_own_module():
+    mods = _modules_after("from geardyn.cli.main import main\n"
+                          "assert main(['check', '--preset', 'table1']) == 0\n")
+    loaded = {m for m in mods["all"] if m.startswith("geardyn.cli.")}
+    assert loaded == {"geardyn.cli.common", "geardyn.cli.main", "geardyn.cli.check"}, loaded
+    for heavy in ("matplotlib", "xarray", "dask", "numba", "scipy"):
+        assert heavy not in mods["top"], heavy
+
+
+def test_frc_run_imports_no_xarray_dask_or_pyplot(tmp_path):
+    out = tmp_path / "frc"
+    mods = _modules_after(f"""\
+        from geardyn.cli.main import main
+        assert main(['frc', '--preset', 'paper', '--from', '0.3', '--to', '0.31',
+                     '--out', {str(out)!r}]) == 0
+        """)
+    assert (out / "frc.png").stat().st_size > 0 and (out / "frc.nc").stat().st_size > 0
+    for heavy in ("xarray", "dask", "distributed"):
+        assert heavy not in mods["top"], heavy
+    for heavy in ("matplotlib.pyplot", "scipy.io", "scipy.sparse", "scipy.optimize"):
+        assert heavy not in mods["all"], heavy
+
+
+def test_lean_matplotlib_import_draws_the_same_png(tmp_path):
+    """The console script imports matplotlib without its docstring property tables
+    (``geardyn.plots.LEAN_IMPORT``): the figures are byte-identical."""
+    code = textwrap.dedent("""\
+        import sys
+        import geardyn.plots as plots
+        plots.LEAN_IMPORT = sys.argv[1] == "lean"
+        fig = plots.frc_figure(
+            [{"omega": [0.1, 0.2, 0.3, 0.4], "amplitude": [1.0, 2.0, 1.5, 0.5],
+              "stable": [True, True, False, True],
+              "impact": ["no_impact", "single_sided", "single_sided", "no_impact"]}],
+            special=[{"kind": "fold", "omega": 0.25, "amplitude": 1.8}], title="t")
+        plots.save(fig, sys.argv[2])
+        import matplotlib.lines
+        print(matplotlib.lines.Line2D.set.__doc__.count("antialiased"))
+        """)
+    docs = {}
+    for mode in ("lean", "full"):
+        docs[mode] = subprocess.run([sys.executable, "-c", code, mode, str(tmp_path / mode)],
+                                    check=True, timeout=120, capture_output=True,
+                                    text=True).stdout.split()
+    assert (tmp_path / "lean").read_bytes() == (tmp_path / "full").read_bytes()
+    assert docs["lean"] == ["0"] and int(docs["full"][0]) > 0  # it did skip the tables
+
+
 def test_console_script_entry_exits_with_status(monkeypatch):
+    import geardyn.plots
+
+    # entry() switches this process to the lean matplotlib import; undone after the test
+    monkeypatch.setattr(geardyn.plots, "LEAN_IMPORT", geardyn.plots.LEAN_IMPORT)
     monkeypatch.setattr(sys, "argv", ["geardyn", "--version"])
     with pytest.raises(SystemExit) as info:
         cli_main.entry()

@@ -75,20 +75,29 @@ class ArgumentParser(argparse.ArgumentParser):
         raise UsageError(f"{command}: {message}" if command else message)
 
 
-def load_commands() -> list[ModuleType]:
-    """Import the subcommand modules of :data:`COMMANDS` and check their interface."""
+def load_commands(names: Sequence[str] | None = None) -> list[ModuleType]:
+    """Import the subcommand modules of :data:`COMMANDS` (or ``names``) and check their
+    interface."""
     modules = []
-    for name in COMMANDS:
+    for name in COMMANDS if names is None else names:
         module = importlib.import_module(name)
         for attr in ("NAME", "HELP", "DESCRIPTION", "add_arguments", "run"):
             if not hasattr(module, attr):
                 raise TypeError(f"subcommand module {name} lacks {attr}")
+        if module.NAME != name.rsplit(".", 1)[-1]:  # main() finds a command by module name
+            raise TypeError(f"subcommand module {name} has NAME {module.NAME!r}")
         modules.append(module)
     return modules
 
 
-def build_parser() -> ArgumentParser:
-    """The full parser: global options and one sub-parser per registered subcommand."""
+def build_parser(only: str | None = None) -> ArgumentParser:
+    """The full parser: global options and one sub-parser per registered subcommand.
+
+    ``only`` (a subcommand name) registers just that subcommand: what :func:`main` uses when
+    the command line names one, so that running a command does not import (and, with
+    ``PYTHONDONTWRITEBYTECODE``, compile) the other eight modules. Parsing and the messages of
+    that subcommand are the same as with the full parser.
+    """
     from geardyn import __version__
 
     parser = ArgumentParser(prog="geardyn", description=DESCRIPTION, allow_abbrev=False,
@@ -96,7 +105,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--version", action="version", version=f"geardyn {__version__}")
     add_debug_option(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
-    for module in load_commands():
+    names = [f"geardyn.cli.{only}"] if only is not None else None
+    for module in load_commands(names):
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.DESCRIPTION,
                            epilog=getattr(module, "EPILOG", None), allow_abbrev=False,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -112,7 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(), _signals_interrupt():
         warnings.showwarning = _show_warning
         try:
-            parser = build_parser()
+            parser = build_parser(_named_command(args_list))
             args = parser.parse_args(args_list)
             if args.command is None:
                 names = ", ".join(m.rsplit(".", 1)[-1] for m in COMMANDS)
@@ -176,8 +186,23 @@ def _signals_interrupt():
             signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
+def _named_command(args: Sequence[str]) -> str | None:
+    """The subcommand ``args`` run, if it is certain before parsing: the first argument after
+    any ``--debug`` is a registered subcommand name. Anything else (``--help``, ``--version``,
+    a typo, no command) gets the full parser and its messages."""
+    names = {m.rsplit(".", 1)[-1] for m in COMMANDS}
+    for a in args:
+        if a == "--debug":
+            continue
+        return a if a in names else None
+    return None
+
+
 def entry() -> None:
     """Console-script entry point."""
+    import geardyn.plots  # light: neither matplotlib nor numpy
+
+    geardyn.plots.LEAN_IMPORT = True  # this process only writes figures
     sys.exit(main())
 
 

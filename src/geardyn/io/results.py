@@ -204,6 +204,9 @@ def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str
 def waveform_figure(problem: Problem, sol: Any, omega: float,
                     columns: dict[str, np.ndarray]) -> Any:
     """Figure of the waveform: the DOFs (top) and the element coordinate(s) (bottom)."""
+    from geardyn.plots import import_matplotlib
+
+    import_matplotlib()
     from matplotlib.figure import Figure  # no pyplot: no global state, no GUI backend
 
     fig = Figure(figsize=(8.0, 6.0), layout="constrained")
@@ -415,6 +418,9 @@ def timeseries_figure(problem: Problem, columns: dict[str, np.ndarray],
 
     Lines are thinned to at most ``max_points`` points (plain striding; the CSV has all).
     """
+    from geardyn.plots import import_matplotlib
+
+    import_matplotlib()
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8.0, 8.5), layout="constrained")
@@ -476,6 +482,9 @@ def comparison_figure(problem: Problem, hb: dict[str, np.ndarray], tm: dict[str,
     ``hb`` and ``tm`` are tables on the same ``tau`` grid (:func:`state_columns`); about
     ``circles`` HB samples are marked.
     """
+    from geardyn.plots import import_matplotlib
+
+    import_matplotlib()
     from matplotlib.figure import Figure
 
     n = problem.system.n_dof

@@ -1,12 +1,51 @@
 """Figures. Matplotlib is imported lazily (Agg backend) so the CLI starts fast; these
-functions draw from saved data (columns and metadata) and hold no numerics."""
+functions draw from saved data (columns and metadata) and hold no numerics. Importing this
+module imports neither matplotlib nor numpy."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
+
+#: Set by the ``geardyn`` console script (:func:`geardyn.cli.main.entry`), whose process only
+#: writes PNG files: :func:`import_matplotlib` then skips the property tables matplotlib
+#: generates for the docstrings of its artists' ``set()`` methods while importing (about 60 ms
+#: of the 250 ms of ``import matplotlib.figure``; docstrings only, the figures are the same).
+#: Library use (``import geardyn``) leaves matplotlib as it is.
+LEAN_IMPORT = False
+
+
+def import_matplotlib() -> None:
+    """Import ``matplotlib.figure`` and the Agg canvas: what every geardyn figure needs (no
+    pyplot: no global state, no GUI backend). See :data:`LEAN_IMPORT`."""
+    if "matplotlib.figure" in sys.modules and "matplotlib.backends.backend_agg" in sys.modules:
+        return
+    if not LEAN_IMPORT or "matplotlib.figure" in sys.modules:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+        return
+    import matplotlib.artist as artist
+
+    kwdoc = getattr(artist, "kwdoc", None)
+    if kwdoc is None:  # another matplotlib: nothing to skip
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+        return
+    artist.kwdoc = _short_kwdoc
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    finally:
+        artist.kwdoc = kwdoc
+
+
+def _short_kwdoc(artist) -> str:  # noqa: ANN001
+    return "Properties: see the matplotlib documentation."
 
 REGIME_STYLE = {
     "no_impact": ("tab:blue", "no impact"),
@@ -25,6 +64,7 @@ SPECIAL_MARKERS = {
 
 def _figure(figsize):
     """A figure without pyplot: no global state, no GUI backend, nothing to close."""
+    import_matplotlib()
     from matplotlib.figure import Figure
 
     return Figure(figsize=figsize, layout="constrained")
@@ -45,6 +85,8 @@ def _title(fig_or_ax, title: str | None) -> None:
 def waveform_figure(columns: Mapping[str, np.ndarray], *, title: str | None = None,
                     dte_unit: str | None = None):
     """Displacements and mesh coordinate over one period."""
+    import numpy as np
+
     fig = _figure((7, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     tau = np.asarray(columns["tau"])
@@ -99,6 +141,8 @@ def frc_figure(
     """Amplitude-frequency curves: stable solid, unstable dashed, colour = impact regime,
     special points marked. Each curve is a mapping with ``x``, ``amplitude``, ``stable``,
     ``impact`` arrays (and optionally ``branch``)."""
+    import numpy as np
+
     fig = _figure((7.5, 5))
     ax = fig.subplots()
     seen = set()
