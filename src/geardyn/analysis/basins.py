@@ -543,6 +543,8 @@ def draw_basins(ids: np.ndarray, x_values: Sequence[float], v_values: Sequence[f
             handles.append(Line2D([], [], marker="*", ls="none", mfc=face, mec="k", ms=10,
                                   label=text))
     ax.plot([float(x_eq)], [0.0], "+", color="k", ms=10, mew=1.5)
+    handles.append(Line2D([], [], marker="+", ls="none", color="k", ms=10, mew=1.5,
+                          label="static equilibrium, at rest"))
     ax.set_xlabel(x_label or f"x{dof + 1}(0) [dimensionless]")
     ax.set_ylabel(v_label or f"x{dof + 1}'(0) [dimensionless]")
     ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.85)
