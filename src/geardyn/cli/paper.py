@@ -18,8 +18,11 @@ Run every computation behind the seed's results and write to --out DIR:
                                 13.51 s vs 78.84 s
   fig4_backlash/, fig4_table1/  amplitude-frequency curves with and without backlash
                                 (geardyn frc --compare-linear)
+  fig4_poincare/                up-sweeps of time integration against omega with the HB
+                                branch overlaid (geardyn bifurcation --hb): the jumps
   fig5a_c0/, fig6a_e0/, fig7a_f0/  Poincare bifurcation diagrams (geardyn bifurcation)
-  fig5b_c0/, fig6b_e0/, fig7b_f0/  three amplitude-frequency curves each (frc --family)
+  fig5b_c0/, fig6b_e0/          three amplitude-frequency curves each (frc --family)
+  fig7b_f0/                     three curves by up/down Newmark sweeps (sweep.csv/png)
   report.md, report.html        the choices made where the seed is silent, a claim-by-claim
                                 table with verdicts decided by stated rules, the timing,
                                 every figure (report.html embeds them: no network needed)
