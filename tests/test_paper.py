@@ -35,6 +35,8 @@ def test_every_stage_writes_its_figure_and_data(paper_dir):
         data = {"compare": "compare.csv", "frc": "frc.csv", "bifurcation": "motion.csv",
                 "timing": "timing.csv", "sweep": "sweep.csv"}[stage.kind]
         assert (out / stage.key / data).is_file()
+        nc = list((out / stage.key).glob("*.nc"))  # every stage has its dataset
+        assert nc, stage.key
 
 
 def test_report_has_a_verdict_per_claim_and_is_self_contained(paper_dir):

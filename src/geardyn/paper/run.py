@@ -15,6 +15,24 @@ from geardyn.paper import PaperSettings, Stage, stages
 STATE = "paper.json"
 
 
+def table_dataset(columns: dict[str, list], attrs: dict[str, Any]):
+    """A CSV table as an :class:`xarray.Dataset` along ``row`` (text columns stay text), with
+    ``attrs`` (parameters, settings, version) as netCDF attributes."""
+    import numpy as np
+    import xarray as xr
+
+    from geardyn.io.store import nc_attrs
+
+    data = {}
+    for k, v in columns.items():
+        if any(isinstance(a, str) for a in v):
+            data[k] = ("row", np.array([str(a) for a in v], dtype=str))
+        else:
+            data[k] = ("row", np.array(v, dtype=float))
+    n = len(next(iter(columns.values()))) if columns else 0
+    return xr.Dataset(data, coords={"row": np.arange(n)}, attrs=nc_attrs(attrs))
+
+
 def _stage_done(sub: Path, argv: list[str]) -> bool:
     """A stage is finished when its manifest says so for exactly these arguments."""
     try:
@@ -104,6 +122,8 @@ def timing_stage(sub: Path, settings: PaperSettings, argv: list[str], force: boo
             for k in cols:
                 cols[k].append(r["preset"] if k == "preset" else r["timing"][k])
         out.write_csv("timing.csv", cols)
+        out.write_netcdf("timing.nc", table_dataset(cols, {**data, "command_line":
+                                                           " ".join(argv)}))
         out.write_figure("timing.png", timing_figure(data))
         out.complete(ratios=[r["timing"]["ratio_newmark_over_hb"] for r in records])
         assert all(math.isfinite(r["timing"]["hb_seconds"]) for r in records)
@@ -225,6 +245,7 @@ def sweep_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool
             "command_line": " ".join(argv), **ident,
             "steps": sum(r["steps"] for r in results)}
         out.write_json("sweep.json", meta)
+        out.write_netcdf("sweep.nc", table_dataset(cols, meta))
         out.write_figure("sweep.png", sweep_figure(cols, meta))
         out.complete()
 
