@@ -47,7 +47,7 @@ from numba import njit
 
 from geardyn import GearPair
 from geardyn.integrate import NewmarkOptions, static_equilibrium
-from geardyn.integrate.newmark import prepare, run_newmark
+from geardyn.integrate.newmark import _entries2, _newmark_coefficients, prepare, run_newmark
 from geardyn.integrate.response import RecordPlan
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -70,13 +70,11 @@ def linear_steps(n, dt, P2, M, K, Ainv, g, load, rot_c, rot_s, F0, Fc, Fs, E0, E
                  x1, x2, v1, v2, acc1, acc2):
     """``n`` Newmark steps of the 2-DOF pair with its element always in contact (state +1):
     the kernel's arithmetic for 2 harmonics without contact logic, stores or branches."""
-    a1 = 2.0 / dt
-    a4 = 4.0 / (dt * dt)
-    a5 = 4.0 / dt
-    p11, p12, p21, p22 = P2[0, 0], P2[0, 1], P2[1, 0], P2[1, 1]
-    m11, m12, m21, m22 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
-    k11, k12, k21, k22 = K[0, 0], K[0, 1], K[1, 0], K[1, 1]
-    i11, i12, i21, i22 = Ainv[0, 0], Ainv[0, 1], Ainv[1, 0], Ainv[1, 1]
+    a1, a4, a5 = _newmark_coefficients(dt)
+    p11, p12, p21, p22 = _entries2(P2)
+    m11, m12, m21, m22 = _entries2(M)
+    k11, k12, k21, k22 = _entries2(K)
+    i11, i12, i21, i22 = _entries2(Ainv)
     g1, g2 = g[0], g[1]
     w1, w2 = load[0], load[1]
     c1, s1, c2, s2 = rot_c[0], rot_s[0], rot_c[1], rot_s[1]

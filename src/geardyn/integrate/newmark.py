@@ -117,9 +117,23 @@ def default_steps_per_period(system: System, omega: float) -> int:
 
 
 # ---- compiled kernels ----------------------------------------------------------------------
+# Pieces shared with the tangent kernels of .tangent. How a helper may be called from a step
+# loop was measured (seed pair, Xeon 2.6 GHz):
+# * with array arguments and numba's reference counting on, every call (``inline="always"``
+#   too: numba's IR inlining keeps the argument increfs and decrefs) costs atomic updates per
+#   argument: 12 -> 190 ns per step of the scalar kernel. Such helpers are compiled with
+#   ``_nrt=False`` (they allocate nothing, so no reference counts), which LLVM then inlines;
+#   the scalar ones with the kernels' ``fastmath`` flags (:data:`_FMA`), so the rounding is
+#   that of the code written in place (checked bit for bit);
+# * the generic kernels' step helpers (forcing, contact iteration, update) were not inlined by
+#   LLVM even so (large, many arrays): 35 -> 80..100 ns per step. That loop body is therefore
+#   still written out in both generic kernels; only its rare fallback is shared (_fallback);
+# * the scalar Newmark update as an inlined helper changed FMA contraction (rounding-level
+#   differences), so it stays written out too.
+# The kernels' disk cache does not see edits of a helper: clear ``__pycache__`` after one.
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _solve_small(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = A^-1 b`` by Gaussian elimination with partial pivoting (``A``, ``b`` clobbered)."""
     n = b.size
@@ -148,11 +162,6 @@ def _solve_small(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
         out[k] = acc / A[k, k]
 
 
-# Helpers that take arrays are called only off the hot path: a call with array arguments costs
-# atomic reference-count updates per argument (numba does not prune them across calls), which
-# measured 10x the arithmetic of a 2-DOF step. The per-step code is therefore written inline.
-
-
 @njit(cache=True)
 def _violation(u: float, s: int, b: float) -> float:
     """Distance of ``u`` outside the region of state ``s``."""
@@ -163,85 +172,29 @@ def _violation(u: float, s: int, b: float) -> float:
     return max(abs(u) - b, 0.0)
 
 
-@njit(cache=True)
-def _trial(s, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw, bw, dx, unew):
-    """Increment ``dx`` and new deflections ``unew`` for contact state ``s`` (fallback path;
-    the same arithmetic as the inline code of :func:`_run_generic`)."""
-    n = r0.size
-    ne = s.size
-    for i in range(n):
-        rhs[i] = r0[i]
-    for e in range(ne):
-        if s[e] != 0:
-            c = kk[e] * (un[e] - s[e] * gap[e])
-            for i in range(n):
-                rhs[i] -= c * load[e, i]
-    if varying:
-        for i in range(n):
-            for j in range(n):
-                Aw[i, j] = A0[i, j]
-            bw[i] = rhs[i]
-        for e in range(ne):
-            if s[e] != 0:
-                for i in range(n):
-                    li = kk[e] * load[e, i]
-                    for j in range(n):
-                        Aw[i, j] += li * coord[e, j]
-        _solve_small(Aw, bw, dx)
-    else:
-        k = 0
-        mult = 1
-        for e in range(ne):
-            k += (s[e] + 1) * mult
-            mult *= 3
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += Ainv[k, i, j] * rhs[j]
-            dx[i] = acc
-    for e in range(ne):
-        acc = un[e]
-        for j in range(n):
-            acc += coord[e, j] * dx[j]
-        unew[e] = acc
+@njit(cache=True, inline="always")
+def _newmark_coefficients(dt):
+    """``2/dt``, ``4/dt^2``, ``4/dt`` of the velocity and acceleration updates."""
+    return 2.0 / dt, 4.0 / (dt * dt), 4.0 / dt
+
+
+@njit(cache=True, inline="always")
+def _entries2(A):
+    """The four entries of a 2x2 matrix, row by row."""
+    return A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+
+
+# -- generic (any system) pieces
 
 
 @njit(cache=True)
-def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varying,
-                 load, coord, k0, gap, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es, Kc, Ks,
-                 state_tol, max_iter, max_abs, rec_start, rec_stride, x_rec, v_rec,
-                 x_poi, v_poi, counters):
-    """All ``n_periods`` periods of Newmark for any system. Returns (status, failing step)."""
-    n = x0.size
+def _initial_state(x, v, F0, Fc, C, K, Minv, E0, Ec, Kc, k0, coord, gap, load, r0, kk, s, u0,
+                   a):
+    """Stiffness ``kk``, deflections ``u0``, contact states ``s`` and acceleration ``a`` from
+    equilibrium at ``tau = 0`` (all phases 1)."""
+    n = x.size
     ne = k0.size
-    nh = rot_c.size
-    n_rec = x_rec.shape[1]
-    a1 = 2.0 / dt
-    a4 = 4.0 / (dt * dt)
-    a5 = 4.0 / dt
-    x = x0.copy()
-    v = v0.copy()
-    a = np.empty(n)
-    zr = np.ones(nh)
-    zi = np.zeros(nh)
-    kk = k0.copy()
-    r0 = np.empty(n)
-    rhs = np.empty(n)
-    Aw = np.empty((n, n))
-    bw = np.empty(n)
-    dx = np.empty(n)
-    un = np.empty(ne)
-    unew = np.empty(ne)
-    s = np.zeros(ne, dtype=np.int64)
-    s_try = np.zeros(ne, dtype=np.int64)
-    best_dx = np.empty(n)
-    best_s = np.zeros(ne, dtype=np.int64)
-    n_comb = 3**ne
-    iters = 0
-    fallbacks = 0
-    unresolved = 0
-
-    # initial acceleration from equilibrium at tau = 0 (all phases 1)
+    nh = Fc.shape[1]
     for i in range(n):
         acc = F0[i]
         for j in range(nh):
@@ -258,6 +211,7 @@ def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varyin
         kk[e] = k0[e] * rel
         for j in range(n):
             u += coord[e, j] * x[j]
+        u0[e] = u
         s[e] = 1 if u > gap[e] else (-1 if u < -gap[e] else 0)
         g = u - s[e] * gap[e] if s[e] != 0 else 0.0
         for i in range(n):
@@ -267,6 +221,134 @@ def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varyin
         for j in range(n):
             acc += Minv[i, j] * r0[j]
         a[i] = acc
+
+
+@njit(cache=True)
+def _assemble(s, kk, load, coord, A0, Aw):
+    """``Aw = A_s = A0 + sum_e |s_e| kk_e load_e w_e^T``."""
+    n = A0.shape[0]
+    for i in range(n):
+        for j in range(n):
+            Aw[i, j] = A0[i, j]
+    for e in range(s.size):
+        if s[e] != 0:
+            for i in range(n):
+                li = kk[e] * load[e, i]
+                for j in range(n):
+                    Aw[i, j] += li * coord[e, j]
+
+
+@njit(cache=True)
+def _apply_inverse(s, Ainv, y, out):
+    """``out = A_s^-1 y`` with the precomputed inverse of state ``s``."""
+    n = y.size
+    idx = 0
+    mult = 1
+    for e in range(s.size):
+        idx += (s[e] + 1) * mult
+        mult *= 3
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Ainv[idx, i, j] * y[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _increment(s, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw, dx):
+    """Increment ``dx`` for contact state ``s`` (``rhs``, ``Aw`` scratch)."""
+    n = r0.size
+    for i in range(n):
+        rhs[i] = r0[i]
+    for e in range(s.size):
+        if s[e] != 0:
+            c = kk[e] * (un[e] - s[e] * gap[e])
+            for i in range(n):
+                rhs[i] -= c * load[e, i]
+    if varying:
+        _assemble(s, kk, load, coord, A0, Aw)
+        _solve_small(Aw, rhs, dx)
+    else:
+        _apply_inverse(s, Ainv, rhs, dx)
+
+
+@njit(cache=True)
+def _new_deflections(un, coord, dx, unew):
+    """``unew = un + w . dx``."""
+    for e in range(un.size):
+        acc = un[e]
+        for j in range(dx.size):
+            acc += coord[e, j] * dx[j]
+        unew[e] = acc
+
+
+@njit(cache=True, inline="always")
+def _fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs, Aw, dx,
+              unew, s_try, best_s, best_dx):
+    """Every state combination in turn: the first consistent one, else the least inconsistent
+    (a cycle of the state iteration, rare and only near kinks). Sets ``s``, ``dx`` and
+    ``unew``; returns True if no combination was consistent."""
+    n = r0.size
+    ne = s.size
+    best = np.inf
+    for comb in range(3**ne):
+        cc = comb
+        for e in range(ne):
+            s_try[e] = cc % 3 - 1
+            cc //= 3
+        _increment(s_try, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw, dx)
+        _new_deflections(un, coord, dx, unew)
+        worst = -np.inf
+        for e in range(ne):
+            worst = max(worst, _violation(unew[e], s_try[e], gap[e]) - state_tol[e])
+        if worst < best:
+            best = worst
+            for i in range(n):
+                best_dx[i] = dx[i]
+            for e in range(ne):
+                best_s[e] = s_try[e]
+        if worst <= 0.0:
+            break
+    for i in range(n):
+        dx[i] = best_dx[i]
+    for e in range(ne):
+        s[e] = best_s[e]
+    _new_deflections(un, coord, dx, unew)
+    return best > 0.0
+
+
+@njit(cache=True)
+def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varying,
+                 load, coord, k0, gap, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es, Kc, Ks,
+                 state_tol, max_iter, max_abs, rec_start, rec_stride, x_rec, v_rec,
+                 x_poi, v_poi, counters):
+    """All ``n_periods`` periods of Newmark for any system. Returns (status, failing step)."""
+    n = x0.size
+    ne = k0.size
+    nh = rot_c.size
+    n_rec = x_rec.shape[1]
+    a1, a4, a5 = _newmark_coefficients(dt)
+    x = x0.copy()
+    v = v0.copy()
+    a = np.empty(n)
+    zr = np.ones(nh)
+    zi = np.zeros(nh)
+    kk = k0.copy()
+    r0 = np.empty(n)
+    rhs = np.empty(n)
+    Aw = np.empty((n, n))
+    dx = np.empty(n)
+    un = np.empty(ne)
+    unew = np.empty(ne)
+    s = np.zeros(ne, dtype=np.int64)
+    s_try = np.zeros(ne, dtype=np.int64)
+    best_dx = np.empty(n)
+    best_s = np.zeros(ne, dtype=np.int64)
+    iters = 0
+    fallbacks = 0
+    unresolved = 0
+
+    _initial_state(x, v, F0, Fc, C, K, Minv, E0, Ec, Kc, k0, coord, gap, load, r0, kk, s, un, a)
 
     slot = 0
     next_rec = rec_start
@@ -393,34 +475,10 @@ def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varyin
                 for e in range(ne):
                     s[e] = 1 if unew[e] > gap[e] else (-1 if unew[e] < -gap[e] else 0)
             if not ok:
-                # fallback: every combination; the first consistent one, else the least
-                # inconsistent (a cycle of the state iteration, rare and only near kinks)
                 fallbacks += 1
-                best = np.inf
-                for comb in range(n_comb):
-                    cc = comb
-                    for e in range(ne):
-                        s_try[e] = cc % 3 - 1
-                        cc //= 3
-                    _trial(s_try, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw,
-                           bw, dx, unew)
-                    worst = -np.inf
-                    for e in range(ne):
-                        worst = max(worst, _violation(unew[e], s_try[e], gap[e]) - state_tol[e])
-                    if worst < best:
-                        best = worst
-                        for i in range(n):
-                            best_dx[i] = dx[i]
-                        for e in range(ne):
-                            best_s[e] = s_try[e]
-                    if worst <= 0.0:
-                        break
-                if best > 0.0:
+                if _fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
+                             Aw, dx, unew, s_try, best_s, best_dx):
                     unresolved += 1
-                for i in range(n):
-                    dx[i] = best_dx[i]
-                for e in range(ne):
-                    s[e] = best_s[e]
             # -- Newmark update and blow-up check
             blown = False
             for i in range(n):
@@ -450,6 +508,128 @@ def _run_generic(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, A0, Ainv, varyin
     return status, step
 
 
+# -- scalar 2-DOF, 1-element pieces (every quantity a scalar; compiled under the kernel's _FMA)
+
+
+@njit(cache=True, inline="always")
+def _setup2(Ainv, kc, l1, l2, Fc, Fs, Ec, Es):
+    """Per state ``s`` (index ``s + 1``) the entries of ``A_s^-1`` and ``A_s^-1 (kc load)``;
+    the harmonic coefficients as contiguous rows."""
+    i11 = np.empty(3)
+    i12 = np.empty(3)
+    i21 = np.empty(3)
+    i22 = np.empty(3)
+    g1 = np.empty(3)
+    g2 = np.empty(3)
+    for k in range(3):
+        i11[k], i12[k], i21[k], i22[k] = Ainv[k, 0, 0], Ainv[k, 0, 1], Ainv[k, 1, 0], Ainv[k, 1, 1]
+        g1[k] = kc * (i11[k] * l1 + i12[k] * l2)
+        g2[k] = kc * (i21[k] * l1 + i22[k] * l2)
+    return (i11, i12, i21, i22, g1, g2, Fc[0].copy(), Fc[1].copy(), Fs[0].copy(), Fs[1].copy(),
+            Ec[0].copy(), Es[0].copy())
+
+
+@njit(cache=True, inline="always")
+def _initial2(x1, x2, v1, v2, f01, f02, e0, fc1, fc2, ec, w1, w2, b, kc, l1, l2,
+              c11, c12, c21, c22, k11, k12, k21, k22, n11, n12, n21, n22):
+    """Deflection, contact state and acceleration from equilibrium at ``tau = 0``."""
+    F1, F2, E = f01, f02, e0
+    for j in range(fc1.size):
+        F1 += fc1[j]
+        F2 += fc2[j]
+        E += ec[j]
+    u = w1 * x1 + w2 * x2 - E
+    s = 1 if u > b else (-1 if u < -b else 0)
+    g = u - s * b if s != 0 else 0.0
+    r1 = F1 - (c11 * v1 + c12 * v2) - (k11 * x1 + k12 * x2) - kc * g * l1
+    r2 = F2 - (c21 * v1 + c22 * v2) - (k21 * x1 + k22 * x2) - kc * g * l2
+    return u, s, n11 * r1 + n12 * r2, n21 * r1 + n22 * r2
+
+
+@njit(cache=True, fastmath=_FMA, _nrt=False)
+def _excitation2(last, zr, zi, rot_c, rot_s, f01, f02, e0, fc1, fc2, fs1, fs2, ec, es):
+    """Phases advanced to ``tau_{n+1}`` (1 at the period end, ``last``); forcing and offset
+    there."""
+    F1, F2, E = f01, f02, e0
+    if last:
+        for j in range(zr.size):  # exact phase 0 at the period end: no drift
+            zr[j] = 1.0
+            zi[j] = 0.0
+            F1 += fc1[j]
+            F2 += fc2[j]
+            E += ec[j]
+    else:
+        for j in range(zr.size):
+            cr = zr[j] * rot_c[j] - zi[j] * rot_s[j]
+            ci = zr[j] * rot_s[j] + zi[j] * rot_c[j]
+            zr[j] = cr
+            zi[j] = ci
+            F1 += fc1[j] * cr + fs1[j] * ci
+            F2 += fc2[j] * cr + fs2[j] * ci
+            E += ec[j] * cr + es[j] * ci
+    return F1, F2, E
+
+
+@njit(cache=True, fastmath=_FMA, _nrt=False)
+def _iteration2(max_iter, s, un, r1, r2, b, tol, w1, w2, i11, i12, i21, i22, g1, g2):
+    """Contact-state iteration of one step. Returns (consistent, s, d1, d2, unew,
+    iterations)."""
+    ok = False
+    d1 = 0.0
+    d2 = 0.0
+    unew = un
+    iters = 0
+    for _ in range(max_iter):
+        iters += 1
+        k = s + 1
+        d1 = i11[k] * r1 + i12[k] * r2
+        d2 = i21[k] * r1 + i22[k] * r2
+        if s != 0:
+            c = un - s * b
+            d1 -= c * g1[k]
+            d2 -= c * g2[k]
+        unew = un + (w1 * d1 + w2 * d2)
+        if s > 0:
+            ok = unew >= b - tol
+        elif s < 0:
+            ok = unew <= -b + tol
+        else:
+            ok = abs(unew) <= b + tol
+        if ok:
+            break
+        s = 1 if unew > b else (-1 if unew < -b else 0)
+    return ok, s, d1, d2, unew, iters
+
+
+@njit(cache=True, fastmath=_FMA, _nrt=False)
+def _fallback2(un, r1, r2, b, tol, w1, w2, i11, i12, i21, i22, g1, g2):
+    """One element: the three states in turn, the consistent or least violating one.
+    Returns (s, d1, d2, unresolved)."""
+    best = np.inf
+    bs = 0
+    bd1 = 0.0
+    bd2 = 0.0
+    for st in (-1, 0, 1):
+        k = st + 1
+        t1 = i11[k] * r1 + i12[k] * r2
+        t2 = i21[k] * r1 + i22[k] * r2
+        if st != 0:
+            c = un - st * b
+            t1 -= c * g1[k]
+            t2 -= c * g2[k]
+        uu = un + w1 * t1 + w2 * t2
+        worst = _violation(uu, st, b) - tol
+        if worst < best:
+            best, bs, bd1, bd2 = worst, st, t1, t2
+    return bs, bd1, bd2, best > 0.0
+
+
+@njit(cache=True, inline="always")
+def _blown2(x1, x2, v1, v2, max_abs):
+    return not (abs(x1) <= max_abs and abs(x2) <= max_abs
+                and abs(v1) < np.inf and abs(v2) < np.inf)
+
+
 @njit(cache=True, fastmath=_FMA)
 def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
                  load, coord, k0, gap, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es,
@@ -463,53 +643,28 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
     """
     nh = rot_c.size
     n_rec = x_rec.shape[1]
-    a1 = 2.0 / dt
-    a4 = 4.0 / (dt * dt)
-    a5 = 4.0 / dt
-    m11, m12, m21, m22 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
-    p11, p12, p21, p22 = P2[0, 0], P2[0, 1], P2[1, 0], P2[1, 1]
-    k11, k12, k21, k22 = K[0, 0], K[0, 1], K[1, 0], K[1, 1]
+    a1, a4, a5 = _newmark_coefficients(dt)
+    m11, m12, m21, m22 = _entries2(M)
+    p11, p12, p21, p22 = _entries2(P2)
+    k11, k12, k21, k22 = _entries2(K)
+    c11, c12, c21, c22 = _entries2(C)
+    n11, n12, n21, n22 = _entries2(Minv)
     l1, l2 = load[0, 0], load[0, 1]
     w1, w2 = coord[0, 0], coord[0, 1]
     kc = k0[0]
     b = gap[0]
     tol = state_tol[0]
-    # per state s in {-1, 0, 1} (index s + 1): A_s^-1 and A_s^-1 (kc load)
-    i11 = np.empty(3)
-    i12 = np.empty(3)
-    i21 = np.empty(3)
-    i22 = np.empty(3)
-    g1 = np.empty(3)
-    g2 = np.empty(3)
-    for k in range(3):
-        i11[k], i12[k], i21[k], i22[k] = Ainv[k, 0, 0], Ainv[k, 0, 1], Ainv[k, 1, 0], Ainv[k, 1, 1]
-        g1[k] = kc * (i11[k] * l1 + i12[k] * l2)
-        g2[k] = kc * (i21[k] * l1 + i22[k] * l2)
+    i11, i12, i21, i22, g1, g2, fc1, fc2, fs1, fs2, ec, es = _setup2(Ainv, kc, l1, l2, Fc, Fs,
+                                                                      Ec, Es)
     f01, f02 = F0[0], F0[1]
     e0 = E0[0]
     zr = np.ones(nh)
     zi = np.zeros(nh)
-    fc1 = Fc[0].copy()
-    fc2 = Fc[1].copy()
-    fs1 = Fs[0].copy()
-    fs2 = Fs[1].copy()
-    ec = Ec[0].copy()
-    es = Es[0].copy()
 
     x1, x2 = x0[0], x0[1]
     v1, v2 = v0[0], v0[1]
-    F1, F2, E = f01, f02, e0
-    for j in range(nh):
-        F1 += fc1[j]
-        F2 += fc2[j]
-        E += ec[j]
-    u = w1 * x1 + w2 * x2 - E
-    s = 1 if u > b else (-1 if u < -b else 0)
-    g = u - s * b if s != 0 else 0.0
-    r1 = F1 - (C[0, 0] * v1 + C[0, 1] * v2) - (k11 * x1 + k12 * x2) - kc * g * l1
-    r2 = F2 - (C[1, 0] * v1 + C[1, 1] * v2) - (k21 * x1 + k22 * x2) - kc * g * l2
-    acc1 = Minv[0, 0] * r1 + Minv[0, 1] * r2
-    acc2 = Minv[1, 0] * r1 + Minv[1, 1] * r2
+    u, s, acc1, acc2 = _initial2(x1, x2, v1, v2, f01, f02, e0, fc1, fc2, ec, w1, w2, b, kc, l1,
+                                 l2, c11, c12, c21, c22, k11, k12, k21, k22, n11, n12, n21, n22)
 
     slot = 0
     next_rec = rec_start
@@ -526,70 +681,20 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
     for p in range(n_periods):
         for jstep in range(nsp):
             step += 1
-            F1, F2, E = f01, f02, e0
-            if jstep == nsp - 1:
-                for j in range(nh):  # exact phase 0 at the period end: no drift
-                    zr[j] = 1.0
-                    zi[j] = 0.0
-                    F1 += fc1[j]
-                    F2 += fc2[j]
-                    E += ec[j]
-            else:
-                for j in range(nh):
-                    cr = zr[j] * rot_c[j] - zi[j] * rot_s[j]
-                    ci = zr[j] * rot_s[j] + zi[j] * rot_c[j]
-                    zr[j] = cr
-                    zi[j] = ci
-                    F1 += fc1[j] * cr + fs1[j] * ci
-                    F2 += fc2[j] * cr + fs2[j] * ci
-                    E += ec[j] * cr + es[j] * ci
+            F1, F2, E = _excitation2(jstep == nsp - 1, zr, zi, rot_c, rot_s, f01, f02, e0, fc1,
+                                     fc2, fs1, fs2, ec, es)
             r1 = (F1 + (p11 * v1 + p12 * v2)) + ((m11 * acc1 + m12 * acc2) - (k11 * x1 + k12 * x2))
             r2 = (F2 + (p21 * v1 + p22 * v2)) + ((m21 * acc1 + m22 * acc2) - (k21 * x1 + k22 * x2))
             un = w1 * x1 + w2 * x2 - E
-            ok = False
-            d1 = 0.0
-            d2 = 0.0
-            for _ in range(max_iter):
-                iters += 1
-                k = s + 1
-                d1 = i11[k] * r1 + i12[k] * r2
-                d2 = i21[k] * r1 + i22[k] * r2
-                if s != 0:
-                    c = un - s * b
-                    d1 -= c * g1[k]
-                    d2 -= c * g2[k]
-                unew = un + (w1 * d1 + w2 * d2)
-                if s > 0:
-                    ok = unew >= b - tol
-                elif s < 0:
-                    ok = unew <= -b + tol
-                else:
-                    ok = abs(unew) <= b + tol
-                if ok:
-                    break
-                s = 1 if unew > b else (-1 if unew < -b else 0)
+            ok, s, d1, d2, unew, it = _iteration2(max_iter, s, un, r1, r2, b, tol, w1, w2,
+                                                  i11, i12, i21, i22, g1, g2)
+            iters += it
             if not ok:
-                # one element: try the three states, take the consistent or least violating
                 fallbacks += 1
-                best = np.inf
-                bs = 0
-                bd1 = 0.0
-                bd2 = 0.0
-                for st in (-1, 0, 1):
-                    k = st + 1
-                    t1 = i11[k] * r1 + i12[k] * r2
-                    t2 = i21[k] * r1 + i22[k] * r2
-                    if st != 0:
-                        c = un - st * b
-                        t1 -= c * g1[k]
-                        t2 -= c * g2[k]
-                    uu = un + w1 * t1 + w2 * t2
-                    worst = _violation(uu, st, b) - tol
-                    if worst < best:
-                        best, bs, bd1, bd2 = worst, st, t1, t2
-                if best > 0.0:
+                s, d1, d2, bad = _fallback2(un, r1, r2, b, tol, w1, w2, i11, i12, i21, i22,
+                                            g1, g2)
+                if bad:
                     unresolved += 1
-                s, d1, d2 = bs, bd1, bd2
             nv1 = a1 * d1 - v1
             nv2 = a1 * d2 - v2
             acc1 = a4 * d1 - (a5 * v1 + acc1)
@@ -597,8 +702,7 @@ def _run_scalar2(x0, v0, dt, nsp, n_periods, M, C, K, Minv, P2, Ainv,
             v1, v2 = nv1, nv2
             x1 += d1
             x2 += d2
-            if not (abs(x1) <= max_abs and abs(x2) <= max_abs
-                    and abs(v1) < np.inf and abs(v2) < np.inf):
+            if _blown2(x1, x2, v1, v2, max_abs):
                 counters[0] += iters
                 counters[1] += fallbacks
                 counters[2] += unresolved

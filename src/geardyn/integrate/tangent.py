@@ -56,9 +56,18 @@ from geardyn.integrate.newmark import (
     STATUS_BLOWUP,
     STATUS_OK,
     NewmarkOptions,
+    _blown2,
+    _entries2,
+    _excitation2,
+    _fallback,
+    _fallback2,
+    _initial2,
+    _initial_state,
+    _iteration2,
+    _newmark_coefficients,
     _Prepared,
-    _trial,
-    _violation,
+    _setup2,
+    _solve_small,
     prepare,
 )
 from geardyn.model.system import System
@@ -102,8 +111,9 @@ class TangentRun:
 
 
 # ---- compiled kernels ----------------------------------------------------------------------
-# Written out per step like the kernels of .newmark (a helper call with array arguments costs
-# more than the arithmetic of a 2-DOF step).
+# The trajectory half of a step is that of the kernels of .newmark: the scalar kernel calls the
+# same step helpers, the generic one writes its step loop out as ``_run_generic`` does and
+# shares its set-up and fallback (see the note in .newmark on what a helper call costs).
 
 
 @njit(cache=True, fastmath=_FMA)
@@ -114,54 +124,32 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
     """2-DOF, 1-element, constant stiffness: the arithmetic of ``_run_scalar2`` (balanced sums,
     FMA contraction) plus tangent."""
     nh = rot_c.size
-    a1 = 2.0 / dt
-    a4 = 4.0 / (dt * dt)
-    a5 = 4.0 / dt
-    m11, m12, m21, m22 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
-    p11, p12, p21, p22 = P2[0, 0], P2[0, 1], P2[1, 0], P2[1, 1]
-    k11, k12, k21, k22 = K[0, 0], K[0, 1], K[1, 0], K[1, 1]
-    c11, c12, c21, c22 = C[0, 0], C[0, 1], C[1, 0], C[1, 1]
+    a1, a4, a5 = _newmark_coefficients(dt)
+    m11, m12, m21, m22 = _entries2(M)
+    p11, p12, p21, p22 = _entries2(P2)
+    k11, k12, k21, k22 = _entries2(K)
+    c11, c12, c21, c22 = _entries2(C)
+    n11, n12, n21, n22 = _entries2(Minv)
     l1, l2 = load[0, 0], load[0, 1]
     w1, w2 = coord[0, 0], coord[0, 1]
     qv1, qv2 = qvec[0], qvec[1]
     kc = k0[0]
     b = gap[0]
     tol = state_tol[0]
-    i11 = np.empty(3)
-    i12 = np.empty(3)
-    i21 = np.empty(3)
-    i22 = np.empty(3)
-    g1 = np.empty(3)
-    g2 = np.empty(3)
-    for k in range(3):
-        i11[k], i12[k], i21[k], i22[k] = Ainv[k, 0, 0], Ainv[k, 0, 1], Ainv[k, 1, 0], Ainv[k, 1, 1]
-        g1[k] = kc * (i11[k] * l1 + i12[k] * l2)
-        g2[k] = kc * (i21[k] * l1 + i22[k] * l2)
+    i11, i12, i21, i22, g1, g2, fc1, fc2, fs1, fs2, ec, es = _setup2(Ainv, kc, l1, l2, Fc, Fs,
+                                                                      Ec, Es)
     f01, f02 = F0[0], F0[1]
     e0 = E0[0]
     zr = np.ones(nh)
     zi = np.zeros(nh)
-    fc1 = Fc[0].copy()
-    fc2 = Fc[1].copy()
-    fs1 = Fs[0].copy()
-    fs2 = Fs[1].copy()
-    ec = Ec[0].copy()
-    es = Es[0].copy()
 
     x1, x2 = x0[0], x0[1]
     v1, v2 = v0[0], v0[1]
-    F1, F2, E = f01, f02, e0
+    u, s, acc1, acc2 = _initial2(x1, x2, v1, v2, f01, f02, e0, fc1, fc2, ec, w1, w2, b, kc, l1,
+                                 l2, c11, c12, c21, c22, k11, k12, k21, k22, n11, n12, n21, n22)
+    E = e0  # the offset at the window start (phase 0), set for n_warm = 0 by the first step
     for j in range(nh):
-        F1 += fc1[j]
-        F2 += fc2[j]
         E += ec[j]
-    u = w1 * x1 + w2 * x2 - E
-    s = 1 if u > b else (-1 if u < -b else 0)
-    g = u - s * b if s != 0 else 0.0
-    r1 = F1 - (c11 * v1 + c12 * v2) - (k11 * x1 + k12 * x2) - kc * g * l1
-    r2 = F2 - (c21 * v1 + c22 * v2) - (k21 * x1 + k22 * x2) - kc * g * l2
-    acc1 = Minv[0, 0] * r1 + Minv[0, 1] * r2
-    acc2 = Minv[1, 0] * r1 + Minv[1, 1] * r2
     # tangent: (1, 1, 1, 1)/2 in (x, v), acceleration from the linearised equilibrium
     tx1 = tx2 = tv1 = tv2 = 0.5
     ta1 = ta2 = 0.0
@@ -169,8 +157,8 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
         sc = kc * (w1 * tx1 + w2 * tx2) if s != 0 else 0.0
         t1 = -(c11 * tv1 + c12 * tv2) - (k11 * tx1 + k12 * tx2) - sc * l1
         t2 = -(c21 * tv1 + c22 * tv2) - (k21 * tx1 + k22 * tx2) - sc * l2
-        ta1 = Minv[0, 0] * t1 + Minv[0, 1] * t2
-        ta2 = Minv[1, 0] * t1 + Minv[1, 1] * t2
+        ta1 = n11 * t1 + n12 * t2
+        ta2 = n21 * t1 + n22 * t2
     umin = u
     umax = u
     u_prev = u
@@ -202,77 +190,27 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
                     left = stride
                 left -= 1
             step += 1
-            F1, F2, E = f01, f02, e0
-            if jstep == nsp - 1:
-                for j in range(nh):
-                    zr[j] = 1.0
-                    zi[j] = 0.0
-                    F1 += fc1[j]
-                    F2 += fc2[j]
-                    E += ec[j]
-            else:
-                for j in range(nh):
-                    cr = zr[j] * rot_c[j] - zi[j] * rot_s[j]
-                    ci = zr[j] * rot_s[j] + zi[j] * rot_c[j]
-                    zr[j] = cr
-                    zi[j] = ci
-                    F1 += fc1[j] * cr + fs1[j] * ci
-                    F2 += fc2[j] * cr + fs2[j] * ci
-                    E += ec[j] * cr + es[j] * ci
+            F1, F2, E = _excitation2(jstep == nsp - 1, zr, zi, rot_c, rot_s, f01, f02, e0, fc1,
+                                     fc2, fs1, fs2, ec, es)
             r1 = (F1 + (p11 * v1 + p12 * v2)) + ((m11 * acc1 + m12 * acc2) - (k11 * x1 + k12 * x2))
             r2 = (F2 + (p21 * v1 + p22 * v2)) + ((m21 * acc1 + m22 * acc2) - (k21 * x1 + k22 * x2))
             un = w1 * x1 + w2 * x2 - E
             s_prev = s
-            ok = False
-            d1 = 0.0
-            d2 = 0.0
-            unew = un
-            for _ in range(max_iter):
-                iters += 1
-                k = s + 1
-                d1 = i11[k] * r1 + i12[k] * r2
-                d2 = i21[k] * r1 + i22[k] * r2
-                if s != 0:
-                    c = un - s * b
-                    d1 -= c * g1[k]
-                    d2 -= c * g2[k]
-                unew = un + (w1 * d1 + w2 * d2)
-                if s > 0:
-                    ok = unew >= b - tol
-                elif s < 0:
-                    ok = unew <= -b + tol
-                else:
-                    ok = abs(unew) <= b + tol
-                if ok:
-                    break
-                s = 1 if unew > b else (-1 if unew < -b else 0)
+            ok, s, d1, d2, unew, it = _iteration2(max_iter, s, un, r1, r2, b, tol, w1, w2,
+                                                  i11, i12, i21, i22, g1, g2)
+            iters += it
             if not ok:
                 fallbacks += 1
-                best = np.inf
-                bs = 0
-                bd1 = 0.0
-                bd2 = 0.0
-                for st in (-1, 0, 1):
-                    k = st + 1
-                    t1 = i11[k] * r1 + i12[k] * r2
-                    t2 = i21[k] * r1 + i22[k] * r2
-                    if st != 0:
-                        c = un - st * b
-                        t1 -= c * g1[k]
-                        t2 -= c * g2[k]
-                    uu = un + w1 * t1 + w2 * t2
-                    worst = _violation(uu, st, b) - tol
-                    if worst < best:
-                        best, bs, bd1, bd2 = worst, st, t1, t2
-                if best > 0.0:
+                s, d1, d2, bad = _fallback2(un, r1, r2, b, tol, w1, w2, i11, i12, i21, i22,
+                                            g1, g2)
+                if bad:
                     unresolved += 1
-                s, d1, d2 = bs, bd1, bd2
                 unew = un + (w1 * d1 + w2 * d2)
             if tangent and s != s_prev:
                 # a kink inside the step: linearise piece by piece (module docstring)
                 tx1, tx2, tv1, tv2, ta1, ta2 = _kink_tangent2(
                     u_prev, unew, s_prev, s, b, dt, kc, m11, m12, m21, m22, c11, c12, c21, c22,
-                    k11, k12, k21, k22, Minv[0, 0], Minv[0, 1], Minv[1, 0], Minv[1, 1],
+                    k11, k12, k21, k22, n11, n12, n21, n22,
                     l1, l2, w1, w2, tx1, tx2, tv1, tv2, ta1, ta2)
             elif tangent:
                 # the same step linearised in the state s it ended in (module docstring)
@@ -303,8 +241,7 @@ def _tangent_scalar2(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, Ainv,
             if rec:
                 umin = min(umin, unew)
                 umax = max(umax, unew)
-            if not (abs(x1) <= max_abs and abs(x2) <= max_abs
-                    and abs(v1) < np.inf and abs(v2) < np.inf):
+            if _blown2(x1, x2, v1, v2, max_abs):
                 counters[0] += iters
                 counters[1] += fallbacks
                 counters[2] += unresolved
@@ -340,9 +277,7 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
     n = x0.size
     ne = k0.size
     nh = rot_c.size
-    a1 = 2.0 / dt
-    a4 = 4.0 / (dt * dt)
-    a5 = 4.0 / dt
+    a1, a4, a5 = _newmark_coefficients(dt)
     x = x0.copy()
     v = v0.copy()
     a = np.empty(n)
@@ -352,7 +287,6 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
     r0 = np.empty(n)
     rhs = np.empty(n)
     Aw = np.empty((n, n))
-    bw = np.empty(n)
     dx = np.empty(n)
     un = np.empty(ne)
     unew = np.empty(ne)
@@ -373,58 +307,18 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
     k_mid = np.empty(ne)
     s_mid = np.zeros(ne, dtype=np.int64)
     cuts = np.empty(2 * ne + 2)
-    n_comb = 3**ne
     iters = 0
     fallbacks = 0
     unresolved = 0
 
-    for i in range(n):
-        acc = F0[i]
-        for j in range(nh):
-            acc += Fc[i, j]
-        for j in range(n):
-            acc -= C[i, j] * v[j] + K[i, j] * x[j]
-        r0[i] = acc
+    _initial_state(x, v, F0, Fc, C, K, Minv, E0, Ec, Kc, k0, coord, gap, load, r0, kk, s, u_prev,
+                   a)
     for e in range(ne):
-        u = -E0[e]
-        rel = 1.0
-        for j in range(nh):
-            u -= Ec[e, j]
-            rel += Kc[e, j]
-        kk[e] = k0[e] * rel
-        for j in range(n):
-            u += coord[e, j] * x[j]
-        umin[e] = u
-        umax[e] = u
-        u_prev[e] = u
+        umin[e] = u_prev[e]
+        umax[e] = u_prev[e]
         kk_prev[e] = kk[e]
-        s[e] = 1 if u > gap[e] else (-1 if u < -gap[e] else 0)
-        g = u - s[e] * gap[e] if s[e] != 0 else 0.0
-        for i in range(n):
-            r0[i] -= kk[e] * g * load[e, i]
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += Minv[i, j] * r0[j]
-        a[i] = acc
     if tangent:
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc -= C[i, j] * tv[j] + K[i, j] * tx[j]
-            ty[i] = acc
-        for e in range(ne):
-            if s[e] != 0:
-                c = 0.0
-                for j in range(n):
-                    c += coord[e, j] * tx[j]
-                for i in range(n):
-                    ty[i] -= kk[e] * c * load[e, i]
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += Minv[i, j] * ty[j]
-            ta[i] = acc
+        _tangent_accel(s, kk, C, K, Minv, load, coord, tx, tv, ta, ty)
 
     step = 0
     status = STATUS_OK
@@ -572,35 +466,9 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
                     s[e] = 1 if unew[e] > gap[e] else (-1 if unew[e] < -gap[e] else 0)
             if not ok:
                 fallbacks += 1
-                best = np.inf
-                for comb in range(n_comb):
-                    cc = comb
-                    for e in range(ne):
-                        s_try[e] = cc % 3 - 1
-                        cc //= 3
-                    _trial(s_try, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw,
-                           bw, dx, unew)
-                    worst = -np.inf
-                    for e in range(ne):
-                        worst = max(worst, _violation(unew[e], s_try[e], gap[e]) - state_tol[e])
-                    if worst < best:
-                        best = worst
-                        for i in range(n):
-                            best_dx[i] = dx[i]
-                        for e in range(ne):
-                            best_s[e] = s_try[e]
-                    if worst <= 0.0:
-                        break
-                if best > 0.0:
+                if _fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
+                             Aw, dx, unew, s_try, best_s, best_dx):
                     unresolved += 1
-                for i in range(n):
-                    dx[i] = best_dx[i]
-                for e in range(ne):
-                    s[e] = best_s[e]
-                    acc = un[e]
-                    for j in range(n):
-                        acc += coord[e, j] * dx[j]
-                    unew[e] = acc
             if tangent:
                 for e in range(ne):
                     if s[e] != s_prev[e]:
@@ -633,7 +501,7 @@ def _tangent_generic(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv
                                 li = kk[e] * load[e, i]
                                 for j in range(n):
                                     Aw[i, j] += li * coord[e, j]
-                    _solve_into(Aw, ty, te)
+                    _solve_small(Aw, ty, te)
                 else:
                     idx = 0
                     mult = 1
@@ -878,7 +746,7 @@ def _kink_tangent(u0, u1, s_start, s_end, gap, k_start, k_end, dt, M, C, K, Minv
                         ty[i] -= li * c2
                         for j in range(n):
                             Aw[i, j] += li * coord[e, j]
-            _solve_into(Aw, ty, te)
+            _solve_small(Aw, ty, te)
             for i in range(n):
                 nt = r * te[i] - tv[i]
                 ta[i] = q * te[i] - p * tv[i] - ta[i]
@@ -891,35 +759,6 @@ def _kink_tangent(u0, u1, s_start, s_end, gap, k_start, k_end, dt, M, C, K, Minv
             same = False
     if not same:
         _tangent_accel(s_end, k_end, C, K, Minv, load, coord, tx, tv, ta, ty)
-
-
-@njit(cache=True)
-def _solve_into(A, b, out):
-    """``out = A^-1 b`` (``A``, ``b`` clobbered): Gaussian elimination, partial pivoting."""
-    n = b.size
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        if p != k:
-            for j in range(n):
-                A[k, j], A[p, j] = A[p, j], A[k, j]
-            b[k], b[p] = b[p], b[k]
-        piv = A[k, k]
-        for i in range(k + 1, n):
-            f = A[i, k] / piv
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= f * A[k, j]
-                b[i] -= f * b[k]
-    for k in range(n - 1, -1, -1):
-        acc = b[k]
-        for j in range(k + 1, n):
-            acc -= A[k, j] * out[j]
-        out[k] = acc / A[k, k]
 
 
 # ---- Python driver ---------------------------------------------------------------------------
