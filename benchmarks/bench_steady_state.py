@@ -50,32 +50,14 @@ import warnings
 import numpy as np
 
 import geardyn as g
+from geardyn.analysis.timing import HB_LADDER, NM_LADDER, rel_err
+from geardyn.analysis.timing import SEED_TIMING as SEED
+from geardyn.analysis.timing import median_time as timed
 from geardyn.harmonic.basis import HarmonicBasis
 from geardyn.integrate import default_steps_per_period, simulate, steady_state
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import emit_json, header, load_average, pinned_blas  # noqa: E402
-
-HB_LADDER = (15, 20, 30, 40, 50, 60, 80)  # harmonics per mesh harmonic
-NM_LADDER = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)  # x default steps per period
-SEED = {"ihbm_s": 13.51, "newmark_s": 78.84, "cycles": 300}
-
-
-def timed(fn, repeats: int, slow: float):
-    """Median wall time of ``fn()`` over ``repeats`` calls (one call if it is slow)."""
-    t = time.perf_counter()
-    out = fn()
-    times = [time.perf_counter() - t]
-    if times[0] < slow:
-        for _ in range(repeats - 1):
-            t = time.perf_counter()
-            out = fn()
-            times.append(time.perf_counter() - t)
-    return statistics.median(times), len(times), out
-
-
-def rel_err(x: np.ndarray, ref: np.ndarray) -> float:
-    return float(np.max(np.max(np.abs(x - ref), axis=1) / np.ptp(ref, axis=1)))
 
 
 class Case:

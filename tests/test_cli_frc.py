@@ -193,7 +193,7 @@ def test_frc_nc_reads_back_as_the_csv_columns(tmp_path, config):
     import numpy as np
     import xarray as xr
 
-    from geardyn.cli.frc import _dataset
+    from geardyn.io.netcdf3 import table_dataset
     from geardyn.io.store import nc_attrs, read_netcdf
 
     out = tmp_path / "nc"
@@ -212,7 +212,7 @@ def test_frc_nc_reads_back_as_the_csv_columns(tmp_path, config):
             "curve": ["linear", "", None], "stable": [True, False, None]}
     attrs = nc_attrs({"text": "a\u00e9", "n": 3, "x": 0.25, "d": {"k": [1, None]}})
     mine = tmp_path / "mine.nc"
-    mine.write_bytes(_dataset(cols, attrs).to_netcdf())
+    mine.write_bytes(table_dataset(cols, attrs).to_netcdf())
     data = {k: ("point", np.array(["" if a is None else a for a in v], dtype=str))
             if k in ("impact", "curve") else
             ("point", np.array([np.nan if a is None else float(a) for a in v]))

@@ -127,12 +127,8 @@ VALID_BASES = [
 ]
 
 
-@FUZZ
-@given(base=st.sampled_from(VALID_BASES), edits=st.lists(
-    st.tuples(st.integers(0, 12), st.sampled_from(["insert", "replace", "delete"]), token),
-    max_size=3))
-def test_perturbed_valid_command_lines(base, edits):
-    argv = [a.replace("{out}", str(_WORK / f"p{next(_counter) % 5}")) for a in base]
+def _apply_edits(argv: list[str], edits) -> None:
+    """Insert, replace or delete tokens of ``argv`` in place (positions wrap around)."""
     for position, action, tok in edits:
         if action == "insert":
             argv.insert(position % (len(argv) + 1), tok)
@@ -142,6 +138,15 @@ def test_perturbed_valid_command_lines(base, edits):
                 argv[i] = tok
             else:
                 del argv[i]
+
+
+@FUZZ
+@given(base=st.sampled_from(VALID_BASES), edits=st.lists(
+    st.tuples(st.integers(0, 12), st.sampled_from(["insert", "replace", "delete"]), token),
+    max_size=3))
+def test_perturbed_valid_command_lines(base, edits):
+    argv = [a.replace("{out}", str(_WORK / f"p{next(_counter) % 5}")) for a in base]
+    _apply_edits(argv, edits)
     with cheap_solver():
         code, _, err = run_captured(argv)
     check_outcome(argv, code, err)
@@ -266,15 +271,7 @@ EVERY_BASES = [
               every_token), max_size=3))
 def test_perturbed_command_lines_of_every_subcommand(base, edits):
     argv = [a.replace("{out}", str(_WORK / f"q{next(_counter) % 4}")) for a in base]
-    for position, action, tok in edits:
-        if action == "insert":
-            argv.insert(position % (len(argv) + 1), tok)
-        elif argv:
-            i = position % len(argv)
-            if action == "replace":
-                argv[i] = tok
-            else:
-                del argv[i]
+    _apply_edits(argv, edits)
     with cheap_everything():
         code, _, err = run_captured(argv)
     check_outcome(argv, code, err)

@@ -66,7 +66,9 @@ class SteadyStateTiming:
         return asdict(self) | {"ratio_newmark_over_hb": self.ratio}
 
 
-def _median_time(fn: Callable[[], Any], repeats: int, slow: float) -> tuple[float, int, Any]:
+def median_time(fn: Callable[[], Any], repeats: int, slow: float) -> tuple[float, int, Any]:
+    """``(median wall time, calls, last result)`` of ``fn()`` over ``repeats`` calls (one call
+    when the first takes ``slow`` seconds or more)."""
     t = time.perf_counter()
     out = fn()
     times = [time.perf_counter() - t]
@@ -77,7 +79,8 @@ def _median_time(fn: Callable[[], Any], repeats: int, slow: float) -> tuple[floa
     return statistics.median(times), len(times), out
 
 
-def _rel_err(x: np.ndarray, ref: np.ndarray) -> float:
+def rel_err(x: np.ndarray, ref: np.ndarray) -> float:
+    """Largest ``|x - ref|`` over time divided by the peak-to-peak of ``ref``, worst DOF."""
     return float(np.max(np.max(np.abs(x - ref), axis=1) / np.ptp(ref, axis=1)))
 
 
@@ -123,7 +126,7 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
             if N > max_harmonics:
                 break
             sol = hb(N, initial=prev)
-            err = _rel_err(sol.displacement(ref_tau), ref_x) if sol.converged else math.inf
+            err = rel_err(sol.displacement(ref_tau), ref_x) if sol.converged else math.inf
             chosen = (N, err)
             if err <= target:
                 break
@@ -131,8 +134,8 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
         if chosen is None:
             raise ValueError(f"max_harmonics: must be >= {HB_LADDER[0] * mesh_harmonic}")
         N = chosen[0]
-        hb_s, hb_n, sol = _median_time(lambda: hb(N), repeats, slow)
-        hb_err = _rel_err(sol.displacement(ref_tau), ref_x) if sol.converged else math.inf
+        hb_s, hb_n, sol = median_time(lambda: hb(N), repeats, slow)
+        hb_err = rel_err(sol.displacement(ref_tau), ref_x) if sol.converged else math.inf
 
         nm_choice = None
         for f in NM_LADDER:
@@ -141,12 +144,12 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
                               max_periods=50_000, record_orbit=True)
             r = simulate(system, W, 1, method="reference", x0=ref.x, v0=ref.v,
                          steps_per_period=nsp)
-            err = _rel_err(ss.orbit.x, r.x) if ss.converged else math.inf
+            err = rel_err(ss.orbit.x, r.x) if ss.converged else math.inf
             nm_choice = (nsp, err, ss.periods)
             if err <= target:
                 break
         nsp, nm_err, nm_periods = nm_choice
-        nm_s, nm_n, _ = _median_time(
+        nm_s, nm_n, _ = median_time(
             lambda: steady_state(system, W, tol=target / 100, steps_per_period=nsp,
                                  max_periods=50_000, record_orbit=False), repeats, slow)
     return SteadyStateTiming(
@@ -157,4 +160,5 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
         met_target=bool(hb_err <= target and nm_err <= target))
 
 
-__all__ = ["HB_LADDER", "NM_LADDER", "SEED_TIMING", "SteadyStateTiming", "steady_state_timing"]
+__all__ = ["HB_LADDER", "NM_LADDER", "SEED_TIMING", "SteadyStateTiming", "median_time",
+           "rel_err", "steady_state_timing"]

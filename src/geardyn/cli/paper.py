@@ -104,19 +104,15 @@ def replot(directory) -> list:
             continue
         command = json.loads((sub / "run.json").read_text())["command"]
         if command in ("paper-timing", "paper-sweep"):
-            import csv
-
-            from geardyn.io.store import write_figure
+            from geardyn.io.store import read_csv, write_figure
 
             if command == "paper-timing":
                 data = json.loads((sub / "timing.json").read_text())
                 paths.append(write_figure(sub / "timing.png", timing_figure(data)))
             else:
-                with open(sub / "sweep.csv", newline="") as fh:
-                    rows = list(csv.DictReader(fh))
-                cols = {k: [r[k] for r in rows] for k in rows[0]}
                 meta = json.loads((sub / "sweep.json").read_text())
-                paths.append(write_figure(sub / "sweep.png", sweep_figure(cols, meta)))
+                paths.append(write_figure(sub / "sweep.png",
+                                          sweep_figure(read_csv(sub / "sweep.csv"), meta)))
             continue
         module = importlib.import_module(f"geardyn.cli.{command}")
         paths += module.replot(sub)

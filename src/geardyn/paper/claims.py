@@ -63,8 +63,7 @@ class Curve:
 
     @property
     def regimes(self) -> list[str]:
-        order = ("no_contact", "no_impact", "single_sided", "double_sided")
-        return [r for r in order if r in set(self.impact)]
+        return _regimes(self.impact)
 
     @property
     def hysteresis(self) -> float:
@@ -114,6 +113,12 @@ class Curve:
         return bool(a["up_sweep_jump"] > a["down_sweep_jump"])
 
 
+def _regimes(impacts: list[str]) -> list[str]:
+    """The impact regimes present, from no contact to double-sided."""
+    order = ("no_contact", "no_impact", "single_sided", "double_sided")
+    return [r for r in order if r in set(impacts)]
+
+
 def _union_length(intervals: list[tuple[float, float]]) -> float:
     total, end = 0.0, -math.inf
     for lo, hi in sorted(intervals):
@@ -146,8 +151,7 @@ class SweepCurve:
 
     @property
     def regimes(self) -> list[str]:
-        order = ("no_contact", "no_impact", "single_sided", "double_sided")
-        return [r for r in order if r in set(self.impact)]
+        return _regimes(self.impact)
 
     def _split(self) -> list[int]:
         return [i for i, (a, b) in enumerate(zip(self.up, self.down, strict=True))

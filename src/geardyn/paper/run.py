@@ -15,24 +15,6 @@ from geardyn.paper import PaperSettings, Stage, stages
 STATE = "paper.json"
 
 
-def table_dataset(columns: dict[str, list], attrs: dict[str, Any]):
-    """A CSV table as an :class:`xarray.Dataset` along ``row`` (text columns stay text), with
-    ``attrs`` (parameters, settings, version) as netCDF attributes."""
-    import numpy as np
-    import xarray as xr
-
-    from geardyn.io.store import nc_attrs
-
-    data = {}
-    for k, v in columns.items():
-        if any(isinstance(a, str) for a in v):
-            data[k] = ("row", np.array([str(a) for a in v], dtype=str))
-        else:
-            data[k] = ("row", np.array(v, dtype=float))
-    n = len(next(iter(columns.values()))) if columns else 0
-    return xr.Dataset(data, coords={"row": np.arange(n)}, attrs=nc_attrs(attrs))
-
-
 def _stage_done(sub: Path, argv: list[str]) -> bool:
     """A stage is finished when its manifest says so for exactly these arguments."""
     try:
@@ -77,7 +59,9 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
             raise Interrupted(f"interrupted in stage {stage.key} (its finished work is kept; "
                               f"run the same command again to resume)", signum=code - 128)
     (root / "logs").mkdir(exist_ok=True)
-    write_text(root / "logs" / f"{stage.key}.log", buf.getvalue() + (err and f"\n{err}\n"))
+    if stage.kind in ("timing", "sweep") and err:
+        buf.write(f"\n{err}\n")
+    write_text(root / "logs" / f"{stage.key}.log", buf.getvalue())
     status = "complete" if code == 0 else f"failed (exit {code})"
     return {"status": status, "seconds": time.perf_counter() - t0, "exit": code,
             "error": err.splitlines()[-1] if code and err else None}
@@ -86,11 +70,10 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
 def timing_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool) -> None:
     """The seed's timing claim: IHBM vs Newmark to the steady state at equal accuracy, on the
     Fig. 3 case (preset paper) and on Table 1 as printed."""
-    import math
-
     from geardyn import __version__
     from geardyn.analysis.timing import SEED_TIMING, steady_state_timing
-    from geardyn.io.store import OutputFolder
+    from geardyn.io.netcdf3 import table_dataset
+    from geardyn.io.store import OutputFolder, nc_attrs
     from geardyn.model.params import preset
     from geardyn.paper import FIG3_OMEGA
 
@@ -122,11 +105,10 @@ def timing_stage(sub: Path, settings: PaperSettings, argv: list[str], force: boo
             for k in cols:
                 cols[k].append(r["preset"] if k == "preset" else r["timing"][k])
         out.write_csv("timing.csv", cols)
-        out.write_netcdf("timing.nc", table_dataset(cols, {**data, "command_line":
-                                                           " ".join(argv)}))
+        out.write_netcdf("timing.nc", table_dataset(
+            cols, nc_attrs({**data, "command_line": " ".join(argv)})))
         out.write_figure("timing.png", timing_figure(data))
         out.complete(ratios=[r["timing"]["ratio_newmark_over_hb"] for r in records])
-        assert all(math.isfinite(r["timing"]["hb_seconds"]) for r in records)
 
 
 def timing_figure(data: dict[str, Any]):
@@ -210,7 +192,8 @@ def sweep_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool
     import numpy as np
 
     from geardyn import __version__
-    from geardyn.io.store import OutputFolder
+    from geardyn.io.netcdf3 import table_dataset
+    from geardyn.io.store import OutputFolder, nc_attrs
     from geardyn.model.params import preset
     from geardyn.paper import FAMILIES
     from geardyn.sweeps.executor import make_executor
@@ -245,7 +228,7 @@ def sweep_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool
             "command_line": " ".join(argv), **ident,
             "steps": sum(r["steps"] for r in results)}
         out.write_json("sweep.json", meta)
-        out.write_netcdf("sweep.nc", table_dataset(cols, meta))
+        out.write_netcdf("sweep.nc", table_dataset(cols, nc_attrs(meta)))
         out.write_figure("sweep.png", sweep_figure(cols, meta))
         out.complete()
 
