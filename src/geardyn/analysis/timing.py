@@ -92,9 +92,11 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
     ``system``, ``W``: the dimensionless problem and its base frequency; ``mesh_harmonic``:
     the harmonic of ``W`` the mesh excites (the ladders scale with it). When a ladder runs
     out before the target is met, its last rung is used and ``met_target`` is false.
+    Both methods run on compiled kernels (numba), whatever the harmonic count.
     """
     from threadpoolctl import threadpool_limits
 
+    from geardyn.harmonic import kernels
     from geardyn.harmonic.basis import HarmonicBasis
     from geardyn.harmonic.newton import solve_periodic
     from geardyn.integrate import default_steps_per_period, simulate, steady_state
@@ -105,7 +107,7 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
             return solve_periodic(system, W, HarmonicBasis(N), initial=initial,
                                   raise_on_failure=False)
 
-    with threadpool_limits(limits=1):
+    with threadpool_limits(limits=1), kernels.using("numba"):
         nsp0 = default_steps_per_period(system, W)
         hb(2 * mesh_harmonic)  # compile / load every kernel before timing
         steady_state(system, W, max_periods=2, steps_per_period=nsp0, record_orbit=False)

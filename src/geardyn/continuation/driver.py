@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.errors import ConvergenceError, require
+from geardyn.harmonic import kernels
 from geardyn.harmonic.solution import PeriodicSolution
 
 #: a preconditioned (GMRES) structured solve needing more Krylov iterations than this moves
@@ -170,8 +171,9 @@ class Continuation:
         """Solve ``[[JA, Jl], [row, corner]] y = rhs`` (the pseudo-arclength system)."""
         if not isinstance(JA, np.ndarray):
             return self._structured_bordered(JA, Jl, row, corner, rhs)
-        from geardyn.harmonic import _kernels as kn
-
+        # the kernels of the problem's basis (a problem without one: by the matrix size)
+        basis = getattr(self.problem, "basis", None)
+        kn = kernels.select(basis.n_harmonics if basis is not None else JA.shape[0])
         args = [np.ascontiguousarray(a, dtype=float) for a in (JA, Jl, row)]
         try:
             return kn.bordered_solve(*args, float(corner), np.ascontiguousarray(rhs, dtype=float))

@@ -13,9 +13,11 @@ response to ``N`` harmonics remains.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
+from geardyn.harmonic import kernels
 from geardyn.harmonic.basis import to_complex, two_sided
 
 TWO_PI = 2.0 * np.pi
@@ -55,7 +57,7 @@ def eval_onesided(c: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarr
 
 def _grid(c: np.ndarray, n_grid: int) -> np.ndarray:
     """Samples of the signal ``c`` (one-sided complex) at ``t_j = 2 pi j / n_grid``."""
-    from geardyn.harmonic import _kernels as kn
+    from geardyn.harmonic import _kernels_np as kn
 
     return np.fft.irfft(kn.spectrum(np.array(c, dtype=complex), n_grid), n_grid)
 
@@ -67,19 +69,16 @@ def crossings(c: np.ndarray, level: float, n_grid: int) -> np.ndarray:
     kept inside its bracket (bisection when a step leaves it). Tangencies that do not
     change sign are not switching instants of the dead zone and are skipped. (A root error
     ``dt`` perturbs the force coefficients by ``O(dt^2)`` only: ``g`` is continuous and
-    vanishes at the switch.) Compiled: :func:`geardyn.harmonic._kernels.crossings`.
+    vanishes at the switch.) Kernel: :func:`geardyn.harmonic._kernels.crossings`.
     """
-    from geardyn.harmonic import _kernels as kn
-
     c = np.array(c, dtype=complex)
-    return kn.crossings(c, _grid(c, n_grid), float(level))
+    return kernels.select(c.size - 1).crossings(c, _grid(c, n_grid), float(level))
 
 
 def contact_segments(u: np.ndarray, half_gap: float, n_grid: int) -> ContactSegments:
     """Contact segments of an element whose ``u`` has one-sided coefficients ``u``."""
-    from geardyn.harmonic import _kernels as kn
-
     u = np.array(u, dtype=complex)
+    kn = kernels.select(u.size - 1)
     starts, states = kn.contact_segments(u, _grid(u, n_grid), float(half_gap))
     return ContactSegments(starts=starts, states=states)
 
@@ -88,8 +87,7 @@ def indicator_coefficients(seg: ContactSegments, state: int, kmax: int) -> np.nd
     """One-sided complex Fourier coefficients ``0..kmax`` of the indicator of ``state``:
     ``(1/2pi) int_{ta}^{tb} e^{-ikt} dt = (e^{-ik ta} - e^{-ik tb}) / (2 pi i k)`` summed
     over the segments."""
-    from geardyn.harmonic import _kernels as kn
-
+    kn = kernels.select(int(kmax) // 2)
     return kn.indicator_coefficients(np.array(seg.starts, dtype=float),
                                      np.array(seg.states, dtype=np.int8),
                                      int(state), int(kmax))
@@ -98,10 +96,8 @@ def indicator_coefficients(seg: ContactSegments, state: int, kmax: int) -> np.nd
 def product_onesided(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
     """One-sided coefficients ``0..kmax`` of the product of two real signals (the exact
     convolution of their two-sided coefficient sequences, only the outputs needed)."""
-    from geardyn.harmonic import _kernels as kn
-
-    return kn.product(np.array(a, dtype=complex),
-                      np.array(b, dtype=complex), int(kmax))
+    kn = kernels.select(int(kmax) // 2)
+    return kn.product(np.array(a, dtype=complex), np.array(b, dtype=complex), int(kmax))
 
 
 def dead_zone_coefficients(
@@ -117,10 +113,9 @@ def dead_zone_coefficients(
     complex coefficients ``0..N`` of the force, the two-sided coefficients ``-2N..2N`` of
     ``k g'(u)`` (for :func:`geardyn.harmonic.basis.real_product_matrix`) and the segments.
     """
-    from geardyn.harmonic import _kernels as kn
-
     uc = np.array(to_complex(u_real))
     kc = np.array(to_complex(k_real))
+    kn = kernels.select(int(n_harmonics))
     force, stiff, starts, states = kn.dead_zone(uc, kc, _grid(uc, n_grid), float(half_gap),
                                                 int(n_harmonics))
     return force, two_sided(stiff), ContactSegments(starts=starts, states=states)
@@ -152,17 +147,18 @@ def fft_product(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
 
 
 def element_terms(
-    u_real: np.ndarray, kc: np.ndarray, half_gap: float, n_harmonics: int, n_grid: int
+    u_real: np.ndarray, kc: np.ndarray, half_gap: float, n_harmonics: int, n_grid: int,
+    *, backend: ModuleType | None = None,
 ) -> tuple[np.ndarray, np.ndarray, ContactSegments]:
     """Real force coefficients (``N`` harmonics) of ``k g(u)``, one-sided coefficients
     ``0..2N`` of ``k g'(u)`` and the segments, for the HB residual and Jacobian.
 
     ``u_real`` are the real coefficients of ``u`` (float64, writable), ``kc`` the one-sided
-    complex ones of ``k``. Few harmonics: one compiled call (direct convolutions); many:
+    complex ones of ``k``. Few harmonics: one kernel call (direct convolutions); many:
     the products by FFT, so the force costs ``O(H log H)`` beyond the indicator terms.
+    ``backend``: the kernel module (default :func:`geardyn.harmonic.kernels.select`).
     """
-    from geardyn.harmonic import _kernels as kn
-
+    kn = backend if backend is not None else kernels.select(n_harmonics)
     N = n_harmonics
     d = np.fft.irfft(kn.u_spectrum(u_real, n_grid), n_grid)
     du = (u_real.size - 1) // 2
@@ -203,10 +199,9 @@ def dead_zone_real(
     ``T`` of multiplication by ``k g'(u)`` (:func:`geardyn.harmonic.basis.real_product_matrix`;
     ``None`` unless ``want_matrix``) and the segments.
     """
-    from geardyn.harmonic import _kernels as kn
-
+    kn = kernels.select(int(n_harmonics))
     fr, stiff, seg = element_terms(np.array(u_real, dtype=float),
                                    np.array(kc, dtype=complex), float(half_gap),
-                                   int(n_harmonics), int(n_grid))
+                                   int(n_harmonics), int(n_grid), backend=kn)
     T = kn.real_product_matrix(stiff, int(n_harmonics)) if want_matrix else None
     return fr, T, seg

@@ -88,8 +88,9 @@ class WoodburyJacobian:
     def S(self) -> np.ndarray:
         """The capacitance matrix ``I + G T'`` (``n_elements (2N+1)`` square)."""
         if self._S is None:
-            from geardyn.harmonic import _kernels as kn
+            from geardyn.harmonic import kernels
 
+            kn = kernels.select((self.H - 1) // 2)
             ne = len(self.loads)
             H = self.H
             S = np.empty((ne * H, ne * H))

@@ -20,7 +20,7 @@ from functools import cached_property
 import numpy as np
 
 from geardyn.errors import ConfigError
-from geardyn.harmonic import aft, exact
+from geardyn.harmonic import aft, exact, kernels
 from geardyn.harmonic.basis import (
     HarmonicBasis,
     real_product_matrix,
@@ -132,6 +132,16 @@ class HBProblem:
         self._fused_single = (
             self.method == "exact" and len(self.elements) == 1
             and (N + 1) * (2 * (du + self._kc[0].size - 1) + 1) <= exact.FFT_PRODUCT_WORK)
+
+    @cached_property
+    def _kn(self):
+        """The kernel implementation for this basis (:func:`geardyn.harmonic.kernels.select`)."""
+        return kernels.select(self.basis.n_harmonics)
+
+    @property
+    def kernel_backend(self) -> str:
+        """``"numba"`` or ``"numpy"``: which kernels evaluate this problem."""
+        return "numpy" if self._kn.__name__.endswith("_np") else "numba"
 
     # dense Kronecker forms of the linear part, built on first use (large for many harmonics)
     @cached_property
@@ -261,9 +271,7 @@ class HBProblem:
 
     def _product_matrix(self, c: np.ndarray) -> np.ndarray:
         if self.method == "exact":  # one-sided coefficients 0..2N
-            from geardyn.harmonic import _kernels as kn
-
-            return kn.real_product_matrix(c, self.basis.n_harmonics)
+            return self._kn.real_product_matrix(c, self.basis.n_harmonics)
         return real_product_matrix(c, self.basis.n_harmonics)  # two-sided (AFT)
 
     def _element_terms(self, A: np.ndarray, want_jacobian: bool = True
@@ -276,13 +284,12 @@ class HBProblem:
         stiffs = []
         segments = []
         exact_method = self.method == "exact"
-        if exact_method:
-            from geardyn.harmonic import _kernels as kn
+        kn = self._kn
         for i, e in enumerate(self.elements):
             if exact_method:
                 u = kn.element_u(X, e.coordinate, self._offsets[i])
                 fr, c, seg = exact.element_terms(u, self._kc[i], e.half_gap, N,
-                                                 self.root_grid)
+                                                 self.root_grid, backend=kn)
             else:
                 u = self._offsets[i].copy()
                 u[: X.shape[1]] += e.coordinate @ X
@@ -296,10 +303,8 @@ class HBProblem:
 
     def _linear_terms(self, A: np.ndarray, omega: float) -> tuple[np.ndarray, np.ndarray]:
         """``L(W) A`` and ``dL/dW A`` without forming ``L``."""
-        from geardyn.harmonic import _kernels as kn
-
         nu = self.basis.frequency(omega)
-        LA, dLA = kn.linear_apply(self._K, self._C, self._M, float(nu),
+        LA, dLA = self._kn.linear_apply(self._K, self._C, self._M, float(nu),
                                   np.array(self.split(A), dtype=float))
         dLA /= self.basis.subharmonic
         return LA.ravel(), dLA.ravel()
@@ -313,8 +318,7 @@ class HBProblem:
         return self.linear_apply(A, omega) + F - self._forcing_pair(omega)[0]
 
     def _dense_jacobian(self, Ts: list[np.ndarray], omega: float) -> np.ndarray:
-        from geardyn.harmonic import _kernels as kn
-
+        kn = self._kn
         H = self.basis.size
         if len(Ts) == 1:
             stack = Ts[0][None]
@@ -340,9 +344,8 @@ class HBProblem:
         return R, JA, JW, segments
 
     def _evaluate_single(self, A: np.ndarray, omega: float):
-        """:meth:`evaluate` for one element with few harmonics: two compiled calls."""
-        from geardyn.harmonic import _kernels as kn
-
+        """:meth:`evaluate` for one element with few harmonics: two kernel calls."""
+        kn = self._kn
         e = self.elements[0]
         X = np.array(self.split(A), dtype=float)
         grid = self.root_grid

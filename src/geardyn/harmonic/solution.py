@@ -216,10 +216,11 @@ def _root_grid(degree: int) -> int:
 
 def _extremes(real: np.ndarray) -> tuple[float, float]:
     """Min and max of a real trigonometric polynomial: dense grid, then Newton on ``x' = 0``
-    (8 steps clipped to half a grid cell; compiled: ``_kernels.extremes``)."""
-    from geardyn.harmonic import _kernels as kn
+    (8 steps clipped to half a grid cell; kernel: ``_kernels.extremes``)."""
+    from geardyn.harmonic import kernels
 
     real = np.array(real, dtype=float)
+    kn = kernels.select((real.size - 1) // 2)
     c = kn.to_complex(real)
     degree = c.size - 1
     if degree == 0:

@@ -137,7 +137,11 @@ def timing_figure(data: dict[str, Any]):
 def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
               echo: Callable[[str], None] = print,
               command_line: str = "geardyn paper") -> dict[str, Any]:
-    """Every stage into ``root`` (resuming finished ones), then the report."""
+    """Every stage into ``root`` (resuming finished ones), then the report.
+
+    The stages run on the compiled kernels throughout: the time integrations load numba
+    anyway, and then its kernels are the faster ones at any harmonic count."""
+    from geardyn.harmonic import kernels
     from geardyn.io.store import write_json
     from geardyn.paper.build import write_report
 
@@ -148,7 +152,8 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     t_all = time.perf_counter()
     for i, stage in enumerate(plan, 1):
         echo(f"[{i}/{len(plan)}] {stage.figure}: {stage.key} ...")
-        rec = run_stage(stage, root, settings, force)
+        with kernels.using("numba"):
+            rec = run_stage(stage, root, settings, force)
         state["stages"][stage.key] = rec
         write_json(state_path, state)  # progress survives an interruption
         tail = f" ({rec['error']})" if rec.get("error") else ""

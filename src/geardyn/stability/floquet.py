@@ -105,8 +105,9 @@ def contact_schedule(solution: PeriodicSolution, min_gap: float = 1e-13) -> Cont
     nu = solution.basis.frequency(solution.omega)
     period = solution.period
     if system.n_elements == 1 and not system.backlash[0].is_linear:
-        from geardyn.harmonic import _kernels as kn
+        from geardyn.harmonic import kernels
 
+        kn = kernels.select(solution.basis.n_harmonics)
         seg = element_segments(solution, 0)
         taus, chi = kn.schedule_single(np.asarray(seg.starts, dtype=float),
                                        np.asarray(seg.states, dtype=np.int8), float(nu),
