@@ -212,6 +212,7 @@ def test_whole_solution_and_floquet_multipliers_agree_between_kernels():
 
 def test_selection_rule_and_overrides(monkeypatch):
     monkeypatch.delenv(kernels.ENV, raising=False)
+    assert "numba" in sys.modules  # loaded or not, the rule looks at the problem alone
     assert kernels.select(kernels.NUMPY_MAX_HARMONICS) is kp
     assert kernels.select(kernels.NUMPY_MAX_HARMONICS + 1) is kb
     with kernels.using("numba"):

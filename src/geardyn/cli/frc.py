@@ -110,6 +110,18 @@ def _curves(problem, args):
 
 
 def run(args: argparse.Namespace) -> int:
+    from geardyn.plots import worker
+
+    # frc.png is drawn on the other core, by a worker that imports matplotlib meanwhile
+    figures = worker.start()
+    try:
+        return _run(args, figures)
+    finally:
+        if figures is not None:
+            figures.close()
+
+
+def _run(args: argparse.Namespace, figures) -> int:
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=True)
     from geardyn.errors import ConfigError
@@ -150,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     with out.guard(), _interrupts() as caught:
         try:
             result = _compute(problem, args, specs, out, progress)
-            _write(problem, args, out, result, family_name)
+            _write(problem, args, out, result, family_name, figures=figures)
         except KeyboardInterrupt:
             return _interrupted(problem, args, out, progress, family_name, caught)
         except SystemError as exc:  # an interrupt raised inside a compiled kernel
@@ -521,9 +533,11 @@ def _columns(rows: list[dict], lead: list[str]) -> dict[str, list]:
     return {n: [r.get(n) for r in rows] for n in names}
 
 
-def _write(problem, args, out, result, family_name, partial: bool = False) -> None:
+def _write(problem, args, out, result, family_name, partial: bool = False,
+           figures=None) -> None:
     """``frc.csv``, ``points.json`` and (unless ``partial``: an interrupted run's finished
-    points) ``config.toml``, ``frc.nc``, ``frc.png``."""
+    points) ``config.toml``, ``frc.nc``, ``frc.png`` (by the figure worker ``figures`` when
+    there is one, while the other files are written)."""
     from geardyn.io.store import command_line, nc_attrs
 
     lead = ([args.param] if args.param != "omega" else []) + (
@@ -552,6 +566,8 @@ def _write(problem, args, out, result, family_name, partial: bool = False) -> No
     out.write_json("points.json", points)
     if partial:
         return
+    if figures is not None:
+        figures.submit(out._record("frc.png"), figure, cols, points)
     out.write_text("config.toml", problem.to_toml())
     from geardyn import __version__
     from geardyn.io.netcdf3 import table_dataset
@@ -559,7 +575,10 @@ def _write(problem, args, out, result, family_name, partial: bool = False) -> No
     nc_meta = {"geardyn_version": __version__, **meta, "config_toml": problem.to_toml(),
                "title": "geardyn amplitude-frequency curve (frc)"}
     out.write_netcdf("frc.nc", table_dataset(cols, nc_attrs(nc_meta)))
-    out.write_figure("frc.png", figure(cols, points))
+    if figures is not None:
+        figures.finish()
+    else:
+        out.write_figure("frc.png", figure(cols, points))
 
 
 def figure(cols: dict[str, list], points: dict):

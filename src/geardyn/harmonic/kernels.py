@@ -3,18 +3,21 @@
 Two implementations with the same functions and results equal to round-off:
 
 * :mod:`geardyn.harmonic._kernels`, compiled by numba (cached on disk): the fastest per
-  call, but the first call in a process pays numba's start-up (import and one-time set-up,
-  about 0.6 s here);
-* :mod:`geardyn.harmonic._kernels_np`, NumPy on whole arrays: no start-up, a few times
-  slower per call, which for few harmonics is microseconds.
+  call, but the first call in a process pays numba's start-up (its import and one-time
+  set-up, about 0.6 s here);
+* :mod:`geardyn.harmonic._kernels_np`, NumPy on whole arrays: no start-up, 2-10 times
+  slower per call, which for few harmonics is tens of microseconds.
 
-:func:`select` picks by the number of harmonics ``N`` of the basis: NumPy up to
-:data:`NUMPY_MAX_HARMONICS`, numba above. The choice depends on the problem alone (never on
-what the process has imported), so a run and its resumption, or a serial and a parallel
-run, compute the same numbers. :func:`using` (a context manager) and, below it, the
-environment variable ``GEARDYN_KERNELS`` (``auto``, ``numba`` or ``numpy``) override it:
-work that loads numba anyway (time integration) or repeats small solves many times
-(timing studies, the paper pipeline) uses the compiled kernels throughout.
+:func:`select` (``auto``) picks by the number of harmonics ``N`` of the basis: NumPy up to
+:data:`NUMPY_MAX_HARMONICS`, numba above. A short command such as ``geardyn frc`` on a
+2-DOF pair then never loads numba. The choice depends on the problem alone, never on what
+the process has loaded, so a run and its resumption in another process, or a serial run
+and a parallel one, compute the same bytes.
+
+:func:`using` (a context manager) and, below it, the environment variable
+``GEARDYN_KERNELS`` (``auto``, ``numba`` or ``numpy``) override the rule: work that loads
+numba anyway (time integration) or repeats small solves many times (timing studies, the
+paper pipeline, a long session of curves) runs faster on the compiled kernels throughout.
 """
 
 from __future__ import annotations
