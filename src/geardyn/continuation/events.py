@@ -3,9 +3,9 @@
 Each event has a test function that changes sign across it: the ``lam`` component of the
 tangent for a fold, ``|mu| - 1`` of the critical Floquet multiplier for period-doubling
 (real, negative) and Neimark-Sacker (complex pair) points, and the distance of an extreme
-of ``u`` from a flank (``u_max - b``, ...) for grazing. It is located by an Illinois
-(regula falsi) search on the arclength from the earlier point, each trial a full corrector
-solve; if the search fails the event is kept as *bracketed*.
+of ``u`` from a flank (``u_max - b``, ...) for grazing. It is located by a bracketing
+secant search (Dekker's scheme) on the arclength from the earlier point, each trial a full
+corrector solve; if the search fails the event is kept as *bracketed*.
 """
 
 from __future__ import annotations
@@ -83,10 +83,15 @@ def _grazing_tests(p: BranchPoint) -> dict[str, float]:
 def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
            test: Callable[[BranchPoint], float], max_iter: int = 20
            ) -> tuple[BranchPoint | None, bool]:
-    """Regula falsi (Illinois) on the arclength ``s in (0, q.ds)`` from ``p``.
+    """Root of ``test`` on the arclength ``s in (0, q.ds)`` from ``p`` (Dekker's scheme).
 
-    Located means the test function has fallen to ``1e-8`` of its values at the ends
-    (a bracket shrinking onto a jump of the test function is not a root).
+    Each trial is the secant through the two latest trials when it falls inside the
+    bracket, else the Illinois-scaled regula falsi of the bracket, else its midpoint; after
+    three trials on one side the next is a midpoint. The secant matters at grazing, where
+    the test's slope differs on the two sides of the root: it extrapolates along the
+    smooth side instead of alternating between the sides. Located means the test function
+    has fallen to ``1e-8`` of its values at the ends (a bracket shrinking onto a jump of
+    the test function is not a root).
     """
     a, fa = 0.0, test(p)
     b, fb = q.ds, test(q)
@@ -94,11 +99,17 @@ def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
     if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0 or b <= 0:
         return None, False
     best = None
-    side = 0
+    s_prev, f_prev, s_last, f_last = a, fa, b, fb  # the two latest trials
+    wa, wb = fa, fb  # bracket values, scaled down at an end kept in place (Illinois)
+    same_side = 0
     for _ in range(max_iter):
-        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not a < s < b:
-            s = 0.5 * (a + b)
+        lo, hi = min(a, b), max(a, b)
+        s = s_last - f_last * (s_last - s_prev) / (f_last - f_prev) \
+            if f_last != f_prev else np.nan
+        if same_side >= 3 or not lo < s < hi:
+            s = b - wb * (b - a) / (wb - wa) if wb != wa else 0.5 * (a + b)
+            if same_side >= 3 or not lo < s < hi:
+                s = 0.5 * (a + b)
         r, _ = cont.step_from(p, s)
         if r is None:
             return best, False
@@ -106,15 +117,15 @@ def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
         best = r
         if abs(fr) <= ftol:
             return r, True
-        if fr * fb < 0:
-            a, fa = b, fb
-            b, fb = s, fr
-            side = 0
-        else:
-            b, fb = s, fr
-            if side == -1:
-                fa *= 0.5
-            side = -1
+        s_prev, f_prev, s_last, f_last = s_last, f_last, s, fr
+        if fr * fb < 0:  # the root lies between s and b: a moves
+            a, fa, wa = b, fb, wb
+            b, fb, wb = s, fr, fr
+            same_side = 0
+        else:  # b moves, a stays: scale its value
+            b, fb, wb = s, fr, fr
+            wa *= 0.5
+            same_side += 1
         if abs(b - a) <= 1e-13 * q.ds:
             break
     return best, bool(best is not None and abs(test(best)) <= 1e3 * ftol)
