@@ -3,9 +3,11 @@
 1. The issue's case: a 2-DOF gear pair (Table 1 with f0 = 0, ct1 = ct2 = 50 N m s/rad,
    e0 = 0.1, J2 = 0.1 kg m^2: asymmetric, so both torsional modes resonate) with the mesh
    engaged at the ends of the range, omega 0.05..0.6, 15 harmonics, Floquet stability at
-   every point: points, computation seconds once compiled (median of 5) and the wall time
-   of the whole ``geardyn frc`` command in a fresh process (min of 3), with an import
-   breakdown.
+   every point: points and computation seconds (median of 5) on the compiled kernels
+   (once compiled) and on the NumPy kernels (the default for up to 31 harmonics, which
+   spares the command numba's start-up), and the wall time of the whole ``geardyn frc``
+   command in a fresh process (min and median of 5) with and without the figure worker and
+   on either kernel set, with a start-up breakdown.
 2. A "textbook" harmonic balance as the stand-in for an established HB toolbox (none is
    installable here: NLvib is MATLAB): ``scipy.optimize.fsolve`` on the AFT residual with a
    finite-difference Jacobian, no continuation (each point starts from the previous
@@ -54,24 +56,39 @@ def timed(fn, repeats=3):
     return statistics.median(ts), out
 
 
-def command_wall_time(repeats: int = 3) -> tuple[float, str]:
-    """Min wall time of ``geardyn frc`` for the issue's case in a fresh interpreter."""
+def _console_script() -> list[str]:
+    """The installed ``geardyn`` script of this Python (the figure worker needs it: only the
+    console script forks one), else ``python -m geardyn.cli.main``."""
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("geardyn")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "geardyn.cli.main"]
+
+
+def command_wall_time(repeats: int = 5, env: dict | None = None) -> tuple[float, float, str]:
+    """Min and median wall time of ``geardyn frc`` for the issue's case in a fresh process
+    (``env``: extra environment variables)."""
+    import os
+
     argv = ["frc", "--preset", "table1", "--from", str(ISSUE_RANGE[0]), "--to",
             str(ISSUE_RANGE[1]), "--harmonics", str(HARMONICS)]
     for k, v in ISSUE_SETS.items():
         argv += ["--set", f"{k}={v}"]
-    best, line = float("inf"), ""
+    full_env = {k: v for k, v in os.environ.items()
+                if k not in ("GEARDYN_KERNELS", "GEARDYN_FIGURE_WORKER")} | (env or {})
+    walls, line = [], ""
+    subprocess.run([*_console_script(), "--help"], capture_output=True, check=True)
     for _ in range(repeats):
         out = tempfile.mkdtemp(prefix="bench_frc.")
         try:
             t = time.perf_counter()
-            r = subprocess.run([sys.executable, "-m", "geardyn.cli.main", *argv, "--out", out],
+            r = subprocess.run([*_console_script(), *argv, "--out", out], env=full_env,
                                capture_output=True, text=True, check=True)
-            best = min(best, time.perf_counter() - t)
+            walls.append(time.perf_counter() - t)
             line = r.stdout.splitlines()[0]
         finally:
             shutil.rmtree(out, ignore_errors=True)
-    return best, line
+    return min(walls), statistics.median(walls), line
 
 
 def import_breakdown() -> list[tuple[str, float]]:
@@ -80,6 +97,8 @@ def import_breakdown() -> list[tuple[str, float]]:
              ("import numpy", "import numpy"),
              ("import geardyn.cli.main", "import geardyn.cli.main"),
              ("config (pydantic)", "import geardyn.io.config"),
+             ("NumPy kernels (the default up to 31 harmonics)",
+              "import geardyn.harmonic._kernels_np"),
              ("numba kernels, first call (cache)",
               "import numpy as np; from geardyn.harmonic import _kernels as k; "
               "a = np.eye(3); k.bordered_solve(a, np.ones(3), np.ones(3), 1.0, np.ones(4))"),
@@ -131,26 +150,53 @@ def textbook_sweep(system, lams, n_harmonics):
     return np.array(amps), converged
 
 
-def main() -> None:
-    quick = "--quick" in sys.argv
-    with threadpool_limits(1):
+def _issue_curve(kernels_choice: str):
+    """Compute times (median of 5, after a warm-up) of the issue's curve on one kernel set,
+    with and without Floquet stability; the branch."""
+    from geardyn.harmonic import kernels
+
+    with threadpool_limits(1), kernels.using(kernels_choice):
         gs = g.GearPair(**ISSUE_SETS).to_system()
         Wa, Wb = gs.base_frequency(ISSUE_RANGE[0]), gs.base_frequency(ISSUE_RANGE[1])
         frequency_response(gs.system, Wa, Wb, HARMONICS)  # compile / load the kernels
         t_hb, br = timed(lambda: frequency_response(gs.system, Wa, Wb, HARMONICS), 5)
         t_nostab, _ = timed(lambda: frequency_response(gs.system, Wa, Wb, HARMONICS,
                                                        stability=False), 5)
-        amp = br.amplitude()
-        peaks = [gs.omega_from_base(br.lam[j]) for j in range(1, amp.size - 1)
-                 if amp[j] > amp[j - 1] and amp[j] > amp[j + 1]]
-        regimes = sorted({p.solution.impact(0).regime for p in br.points})
-    wall, line = command_wall_time()
+    return gs, t_hb, t_nostab, br
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    runs = {name: _issue_curve(name) for name in ("numba", "numpy")}
+    gs, t_hb, t_nostab, br = runs["numba"]
+    amp = br.amplitude()
+    peaks = [gs.omega_from_base(br.lam[j]) for j in range(1, amp.size - 1)
+             if amp[j] > amp[j - 1] and amp[j] > amp[j + 1]]
+    regimes = sorted({p.solution.impact(0).regime for p in br.points})
+    amp_np = runs["numpy"][3].amplitude()
+    same_curve = amp_np.size == amp.size and float(np.max(np.abs(amp_np - amp))) < 1e-9
     print("## issue case: 2-DOF gear pair, both resonances, 15 harmonics\n")
-    print("| points | harmonics | compute (with Floquet) | compute (no stability) | "
-          "peaks (omega) | impact regimes | whole `geardyn frc` (wall) |")
+    print("| kernels | points | harmonics | compute (with Floquet) | compute (no stability) | "
+          "peaks (omega) | impact regimes |")
     print("|---|---|---|---|---|---|---|")
-    print(f"| {len(br.points)} | {HARMONICS} | {t_hb:.3f} s | {t_nostab:.3f} s | "
-          f"{', '.join(f'{p:.3f}' for p in peaks)} | {', '.join(regimes)} | {wall:.2f} s |")
+    for name, label in (("numba", "compiled (numba), once compiled"),
+                        ("numpy", "NumPy (the default up to 31 harmonics)")):
+        _, th, tn, b = runs[name]
+        print(f"| {label} | {len(b.points)} | {HARMONICS} | {th:.3f} s | {tn:.3f} s | "
+              f"{', '.join(f'{p:.3f}' for p in peaks)} | {', '.join(regimes)} |")
+    print(f"\nthe two kernel sets trace the same curve (amplitudes within 1e-9): {same_curve}\n")
+    print("| whole `geardyn frc` command (fresh process, 5 runs) | min | median |")
+    print("|---|---|---|")
+    line = ""
+    for label, env in (("default: NumPy kernels, figure worker", {}),
+                       ("NumPy kernels, figure drawn in-process",
+                        {"GEARDYN_FIGURE_WORKER": "0"}),
+                       ("compiled kernels (numba start-up), figure worker",
+                        {"GEARDYN_KERNELS": "numba"}),
+                       ("compiled kernels, figure in-process (the command before)",
+                        {"GEARDYN_KERNELS": "numba", "GEARDYN_FIGURE_WORKER": "0"})):
+        lo, med, line = command_wall_time(env=env)
+        print(f"| {label} | {lo:.2f} s | {med:.2f} s |")
     print(f"\ncommand output: `{line}`\n")
     print("| start-up piece (fresh process) | wall |")
     print("|---|---|")
@@ -158,7 +204,7 @@ def main() -> None:
         print(f"| {name} | {t:.2f} s |")
 
     # -- textbook HB baseline --------------------------------------------------------------
-    with threadpool_limits(1):
+    with threadpool_limits(1):  # against the compiled curve: the fastest geardyn has
         lams = br.lam
         t_tb, (amps, converged) = timed(lambda: textbook_sweep(gs.system, lams, HARMONICS), 1)
     ok = np.isfinite(amps)
