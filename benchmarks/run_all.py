@@ -12,8 +12,8 @@ Figures are collected by one of two mechanisms:
   study ``scripts/steps_convergence.py``) print one line ``{"bench": ...}`` with their
   figures (medians of their own repeats), from which the summary and ratios are computed
   (``bench_startup``'s tables are reproduced as printed);
-* the others (``bench_hb``, ``bench_frc``, maintained separately) are read from the Markdown
-  tables they print, reproduced verbatim.
+* the others (``bench_hb``, ``bench_frc``, ``bench_toolbox``, maintained separately) are
+  read from the Markdown tables they print, reproduced verbatim.
 
 ``--quick`` passes ``--quick`` to every benchmark that has it (a smoke pass of a few minutes;
 ``bench_hb`` has none and runs in full). ``RESULTS.md`` gets the machine (CPU model and cores
@@ -53,6 +53,7 @@ BENCHES = (
     ("bifurcation_800", "bench_bifurcation.py", True, True,
      ["--steps-per-period", "19968", "--values", "100"], 900),
     ("steps_convergence", "../scripts/steps_convergence.py", True, True, [], 900),
+    ("toolbox", "bench_toolbox.py", False, False, [], 1800),
 )
 
 PINNED_ENV = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
