@@ -4,12 +4,13 @@
    e0 = 0.1, J2 = 0.1 kg m^2: asymmetric, so both torsional modes resonate) with the mesh
    engaged at the ends of the range, omega 0.05..0.6, 15 harmonics, Floquet stability at
    every point: points and computation seconds (median of 5) on the compiled kernels
-   (once compiled) and on the NumPy kernels (the default for up to 31 harmonics, which
-   spares the command numba's start-up), and the wall time of the whole ``geardyn frc``
+   (once compiled) and on the NumPy kernels (what a command runs for up to 31 harmonics, which
+   spares it numba's start-up), and the wall time of the whole ``geardyn frc``
    command in a fresh process (min and median of 5) with and without the figure worker and
    on either kernel set, with a start-up breakdown.
-2. A "textbook" harmonic balance as the stand-in for an established HB toolbox (none is
-   installable here: NLvib is MATLAB): ``scipy.optimize.fsolve`` on the AFT residual with a
+2. A "textbook" harmonic balance, the way a script without continuation does it (the
+   comparison with an established toolbox, pyHarm, is ``bench_toolbox.py``):
+   ``scipy.optimize.fsolve`` on the AFT residual with a
    finite-difference Jacobian, no continuation (each point starts from the previous
    solution), the same harmonics and the same frequencies as the continuation points; no
    stability. Reports the largest amplitude difference and the time ratio.
@@ -97,7 +98,7 @@ def import_breakdown() -> list[tuple[str, float]]:
              ("import numpy", "import numpy"),
              ("import geardyn.cli.main", "import geardyn.cli.main"),
              ("config (pydantic)", "import geardyn.io.config"),
-             ("NumPy kernels (the default up to 31 harmonics)",
+             ("NumPy kernels (what a command runs up to 31 harmonics)",
               "import geardyn.harmonic._kernels_np"),
              ("numba kernels, first call (cache)",
               "import numpy as np; from geardyn.harmonic import _kernels as k; "
@@ -180,7 +181,7 @@ def main() -> None:
           "peaks (omega) | impact regimes |")
     print("|---|---|---|---|---|---|---|")
     for name, label in (("numba", "compiled (numba), once compiled"),
-                        ("numpy", "NumPy (the default up to 31 harmonics)")):
+                        ("numpy", "NumPy (what a command runs up to 31 harmonics)")):
         _, th, tn, b = runs[name]
         print(f"| {label} | {len(b.points)} | {HARMONICS} | {th:.3f} s | {tn:.3f} s | "
               f"{', '.join(f'{p:.3f}' for p in peaks)} | {', '.join(regimes)} |")
@@ -188,7 +189,7 @@ def main() -> None:
     print("| whole `geardyn frc` command (fresh process, 5 runs) | min | median |")
     print("|---|---|---|")
     line = ""
-    for label, env in (("default: NumPy kernels, figure worker", {}),
+    for label, env in (("default (auto: NumPy kernels), figure worker", {}),
                        ("NumPy kernels, figure drawn in-process",
                         {"GEARDYN_FIGURE_WORKER": "0"}),
                        ("compiled kernels (numba start-up), figure worker",

@@ -147,7 +147,7 @@ def main() -> None:
           "turning points (W) |")
     print("|---|---|---|---|---|---|---|")
     for name, label in (("numba", "geardyn, compiled kernels"),
-                        ("numpy", "geardyn, NumPy kernels (its default at 15 harmonics)")):
+                        ("numpy", "geardyn, NumPy kernels (its command, 15 harmonics)")):
         t, b = runs[name]
         print(f"| {label} | Floquet at every point, events located | exact integrals | "
               f"{len(b.points)} | {t:.3f} s | {1e3 * t / len(b.points):.2f} ms | "

@@ -212,23 +212,38 @@ def test_whole_solution_and_floquet_multipliers_agree_between_kernels():
 
 def test_selection_rule_and_overrides(monkeypatch):
     monkeypatch.delenv(kernels.ENV, raising=False)
-    assert "numba" in sys.modules  # loaded or not, the rule looks at the problem alone
-    assert kernels.select(kernels.NUMPY_MAX_HARMONICS) is kp
-    assert kernels.select(kernels.NUMPY_MAX_HARMONICS + 1) is kb
-    with kernels.using("numba"):
-        assert kernels.select(3) is kb
-        with kernels.using("numpy"):
-            assert kernels.select(500) is kp
-        assert kernels.select(3) is kb
-    assert kernels.select(3) is kp
-    monkeypatch.setenv(kernels.ENV, "numba")
+    assert kernels.select(3) is kb  # the library: compiled, whatever the size
+    with kernels.command_defaults():  # a console command: auto
+        assert kernels.policy() == "auto"
+        assert kernels.select(kernels.NUMPY_MAX_HARMONICS) is kp
+        assert kernels.select(kernels.NUMPY_MAX_HARMONICS + 1) is kb
+        with kernels.using("numba"):  # e.g. the paper pipeline around its stages
+            with kernels.command_defaults():  # a stage run by main() keeps it
+                assert kernels.select(3) is kb
+            with kernels.using("numpy"):
+                assert kernels.select(500) is kp
     assert kernels.select(3) is kb
+    monkeypatch.setenv(kernels.ENV, "numpy")
+    assert kernels.select(300) is kp
+    with kernels.command_defaults():  # the environment variable wins over auto
+        assert kernels.select(300) is kp
     monkeypatch.setenv(kernels.ENV, "fortran")
     with pytest.raises(ConfigError, match="GEARDYN_KERNELS: must be one of auto, numba, numpy"):
         kernels.select(3)
     with pytest.raises(ConfigError, match="kernels: must be one of"):
         with kernels.using("gpu"):
             pass
+
+
+def test_bad_kernels_variable_is_a_one_line_usage_error(monkeypatch, capsys):
+    from geardyn.cli.main import main
+
+    monkeypatch.setenv(kernels.ENV, "gpu")
+    assert main(["frc", "--preset", "paper", "--from", "0.2", "--to", "0.3",
+                 "--out", "/nonexistent/never-written"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["geardyn: error: GEARDYN_KERNELS: must be one of auto, numba, numpy "
+                   "(got 'gpu')"]
 
 
 def test_small_frc_command_runs_without_numba(tmp_path):

@@ -128,7 +128,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 names = ", ".join(m.rsplit(".", 1)[-1] for m in COMMANDS)
                 raise UsageError(f"missing command (choose from {names}; see geardyn --help)")
             args.argv = args_list
-            return int(args.run(args) or EXIT_OK)
+            from geardyn.harmonic import kernels
+
+            with kernels.command_defaults():  # small bases on NumPy: no numba start-up
+                return int(args.run(args) or EXIT_OK)
         except SystemExit as exc:  # --help and --version exit through argparse
             code = exc.code
             return code if isinstance(code, int) else (EXIT_OK if code is None else EXIT_USAGE)

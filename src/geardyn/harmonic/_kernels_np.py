@@ -85,9 +85,8 @@ def _crossings(c, d, levels):
 
     Newton from the linear interpolant on all brackets together until every step is below
     ``1e-13`` or every residual at round-off (the compiled kernel's tests, applied to the
-    whole set). A root that does not end in its grid cell with a small residual (Newton
-    wandered off) is found again by the compiled kernel's safeguarded iteration
-    (:func:`_safeguarded`)."""
+    whole set). A root that does not end converged in its grid cell (Newton wandered off)
+    is found again by the compiled kernel's safeguarded iteration (:func:`_safeguarded`)."""
     i, level, flo, fhi = _brackets(d, levels)
     if i.size == 0:
         return np.empty(0)
@@ -101,16 +100,17 @@ def _crossings(c, d, levels):
         W[:, 0] = c[1:]
         W[:, 1] = n1 * c[1:]
         base = c[0].real - level
+        converged = np.zeros(i.size, dtype=bool)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for _ in range(60):
                 V = (np.exp(t[:, None] * n1) @ W).real
                 f = base + 2.0 * V[:, 0]
                 step = f / (2.0 * V[:, 1])
                 t = t - step
-                if ((np.abs(step) <= 1e-13) | (np.abs(f) <= tiny)).all():
+                converged = (np.abs(step) <= 1e-13) | (np.abs(f) <= tiny)
+                if converged.all():
                     break
-            f = base + 2.0 * (np.exp(t[:, None] * n1) @ W[:, 0]).real
-        bad = ~((t >= lo) & (t <= lo + h) & (np.abs(f) <= 1e3 * tiny))
+        bad = ~(converged & (t >= lo) & (t <= lo + h))
     else:
         bad = np.ones(i.size, dtype=bool)  # a constant crosses nothing (no bracket either)
     for k in np.flatnonzero(bad):
@@ -379,19 +379,31 @@ def assemble_dense(K, C, M, nu, n_harmonics, loadws, Ts):
     return J
 
 
+@lru_cache(maxsize=16)
+def _derivative_maps(size):
+    """``(perm, scale, square)`` with ``X' = X[:, perm] * scale`` and ``X'' = X * square``
+    in the real basis of ``size = 2N + 1`` coefficients (read-only)."""
+    h = np.arange(1, (size - 1) // 2 + 1)
+    perm = np.zeros(size, dtype=np.intp)
+    perm[1::2] = 2 * h
+    perm[2::2] = 2 * h - 1
+    scale = np.zeros(size)
+    scale[1::2] = h
+    scale[2::2] = -h
+    square = np.zeros(size)
+    square[1::2] = -(h * h)
+    square[2::2] = -(h * h)
+    for a in (perm, scale, square):
+        a.setflags(write=False)
+    return perm, scale, square
+
+
 def linear_apply(K, C, M, nu, X):
     """``L(nu) X`` and ``dL/dnu X`` for coefficients ``X`` (``n_dof x (2N+1)``):
     ``K X + nu C X' + nu^2 M X''`` and ``C X' + 2 nu M X''`` (``'`` = ``d/dt``)."""
-    H = X.shape[1]
-    h = np.arange(1, (H - 1) // 2 + 1)
-    Xd = np.zeros(X.shape)
-    Xdd = np.zeros(X.shape)
-    Xd[:, 1::2] = h * X[:, 2::2]
-    Xd[:, 2::2] = -h * X[:, 1::2]
-    Xdd[:, 1::2] = -(h * h) * X[:, 1::2]
-    Xdd[:, 2::2] = -(h * h) * X[:, 2::2]
-    CXd = C @ Xd
-    MXdd = M @ Xdd
+    perm, scale, square = _derivative_maps(X.shape[1])
+    CXd = C @ (X[:, perm] * scale)
+    MXdd = M @ (X * square)
     return K @ X + nu * CXd + (nu * nu) * MXdd, CXd + 2.0 * nu * MXdd
 
 

@@ -8,16 +8,18 @@ Two implementations with the same functions and results equal to round-off:
 * :mod:`geardyn.harmonic._kernels_np`, NumPy on whole arrays: no start-up, 2-10 times
   slower per call, which for few harmonics is tens of microseconds.
 
-:func:`select` (``auto``) picks by the number of harmonics ``N`` of the basis: NumPy up to
-:data:`NUMPY_MAX_HARMONICS`, numba above. A short command such as ``geardyn frc`` on a
-2-DOF pair then never loads numba. The choice depends on the problem alone, never on what
-the process has loaded, so a run and its resumption in another process, or a serial run
-and a parallel one, compute the same bytes.
+Policies (:data:`CHOICES`): ``numba`` and ``numpy`` pin one; ``auto`` picks by the number
+of harmonics ``N`` of the basis, NumPy up to :data:`NUMPY_MAX_HARMONICS` and numba above.
+The library runs ``numba`` (a session that traces many curves or integrates in time pays
+numba's start-up once and then runs fastest); a console command runs ``auto``
+(:func:`command_defaults`, entered by :func:`geardyn.cli.main.main`): a short command such
+as ``geardyn frc`` on a 2-DOF pair then never loads numba. Either way the choice depends on
+the policy and the problem alone, never on what the process has loaded, so a command and
+its resumption in another process, or a serial and a parallel run, compute the same bytes.
 
 :func:`using` (a context manager) and, below it, the environment variable
-``GEARDYN_KERNELS`` (``auto``, ``numba`` or ``numpy``) override the rule: work that loads
-numba anyway (time integration) or repeats small solves many times (timing studies, the
-paper pipeline, a long session of curves) runs faster on the compiled kernels throughout.
+``GEARDYN_KERNELS`` (``auto``, ``numba`` or ``numpy``) override both defaults; pin one to
+get bit-for-bit equal results between a command and a library call.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from types import ModuleType
 NUMPY_MAX_HARMONICS = 31
 ENV = "GEARDYN_KERNELS"
 CHOICES = ("auto", "numba", "numpy")
+#: the library's policy when nothing overrides it (console commands run ``auto``)
+LIBRARY_DEFAULT = "numba"
 _override: list[str] = []
 
 
@@ -42,11 +46,16 @@ def _check(value: str, name: str) -> str:
     return value
 
 
+def _env() -> str:
+    return os.environ.get(ENV, "").strip().lower()
+
+
 def policy() -> str:
-    """The innermost :func:`using`, else ``GEARDYN_KERNELS``, else ``auto``."""
+    """The innermost :func:`using`, else ``GEARDYN_KERNELS``, else :data:`LIBRARY_DEFAULT`."""
     if _override:
         return _override[-1]
-    return _check(os.environ.get(ENV, "auto").strip().lower() or "auto", ENV)
+    env = _env()
+    return _check(env, ENV) if env else LIBRARY_DEFAULT
 
 
 @contextmanager
@@ -58,6 +67,20 @@ def using(choice: str) -> Iterator[None]:
         yield
     finally:
         _override.pop()
+
+
+@contextmanager
+def command_defaults() -> Iterator[None]:
+    """The policy of a console command: ``auto``, unless :func:`using` or
+    ``GEARDYN_KERNELS`` already set one (a command run by another, as the paper pipeline
+    runs its stages, keeps the caller's)."""
+    if _override or _env():
+        if _env():
+            _check(_env(), ENV)
+        yield
+        return
+    with using("auto"):
+        yield
 
 
 def uses_numpy(n_harmonics: int) -> bool:
