@@ -96,16 +96,16 @@ def _crossings(c, d, levels):
     t = lo + h * flo / (flo - fhi)
     if c.size > 1:
         n1 = 1j * np.arange(1, c.size)
-        W = np.empty((c.size - 1, 2), dtype=np.complex128)
-        W[:, 0] = c[1:]
-        W[:, 1] = n1 * c[1:]
+        W = np.empty((c.size - 1, 2), dtype=np.complex128)  # value and slope, doubled
+        W[:, 0] = 2.0 * c[1:]
+        W[:, 1] = n1 * W[:, 0]
         base = c[0].real - level
         converged = np.zeros(i.size, dtype=bool)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for _ in range(60):
                 V = (np.exp(t[:, None] * n1) @ W).real
-                f = base + 2.0 * V[:, 0]
-                step = f / (2.0 * V[:, 1])
+                f = base + V[:, 0]
+                step = f / V[:, 1]
                 t = t - step
                 converged = (np.abs(step) <= 1e-13) | (np.abs(f) <= tiny)
                 if converged.all():
@@ -208,40 +208,51 @@ def product(a, b, kmax):
 
 
 @lru_cache(maxsize=16)
-def _product_indices(n_harmonics):
-    """Index arrays of :func:`real_product_matrix`: ``|m - n|``, the sign of ``m - n`` and
-    ``m + n`` for ``m, n = 1..N``, read-only."""
-    h = np.arange(1, n_harmonics + 1)
-    diff = h[:, None] - h[None, :]
-    out = (np.abs(diff), np.where(diff < 0, -1.0, 1.0), h[:, None] + h[None, :])
-    for a in out:
-        a.setflags(write=False)
+def _product_gathers(n_harmonics):
+    """``(I1, A1, I2, A2)`` with ``T = A1 v[I1] + A2 v[I2]`` for
+    ``v = [Re c_0..c_2N, Im c_0..c_2N]``: the block formulas of the compiled
+    :func:`real_product_matrix` as two gathers (read-only)."""
+    N = n_harmonics
+    H = 2 * N + 1
+    L = 2 * N + 1  # offset of the imaginary parts in v
+    I1 = np.zeros((H, H), dtype=np.intp)
+    I2 = np.zeros((H, H), dtype=np.intp)
+    A1 = np.zeros((H, H))
+    A2 = np.zeros((H, H))
+    A1[0, 0] = 1.0
+    h = np.arange(1, N + 1)
+    I1[0, 2 * h - 1], A1[0, 2 * h - 1] = h, 1.0
+    I1[0, 2 * h], A1[0, 2 * h] = L + h, -1.0
+    I1[2 * h - 1, 0], A1[2 * h - 1, 0] = h, 2.0
+    I1[2 * h, 0], A1[2 * h, 0] = L + h, -2.0
+    m = h[:, None]
+    n = h[None, :]
+    d = np.abs(m - n)
+    sg = np.where(m - n < 0, -1.0, 1.0)  # Im c_{-j} = -Im c_j
+    p = m + n
+    rows_c, rows_s = 2 * m - 1, 2 * m
+    cols_c, cols_s = 2 * n - 1, 2 * n
+    I1[rows_c, cols_c], A1[rows_c, cols_c] = d, 1.0
+    I2[rows_c, cols_c], A2[rows_c, cols_c] = p, 1.0
+    I1[rows_c, cols_s], A1[rows_c, cols_s] = L + d, sg
+    I2[rows_c, cols_s], A2[rows_c, cols_s] = L + p, -1.0
+    I1[rows_s, cols_c], A1[rows_s, cols_c] = L + d, -sg
+    I2[rows_s, cols_c], A2[rows_s, cols_c] = L + p, -1.0
+    I1[rows_s, cols_s], A1[rows_s, cols_s] = d, 1.0
+    I2[rows_s, cols_s], A2[rows_s, cols_s] = p, -1.0
+    out = (I1, A1, I2, A2)
+    for x in out:
+        x.setflags(write=False)
     return out
 
 
 def real_product_matrix(c, n_harmonics):
     """Real-basis matrix of multiplication by ``c(t)`` (one-sided ``c_0..c_2N``); the block
     formulas of the compiled kernel."""
-    N = n_harmonics
-    H = 2 * N + 1
-    T = np.empty((H, H))
-    T[0, 0] = c[0].real
-    cn = c[1: N + 1]
-    T[0, 1::2] = cn.real
-    T[0, 2::2] = -cn.imag
-    T[1::2, 0] = 2.0 * cn.real
-    T[2::2, 0] = -2.0 * cn.imag
-    if N:
-        absdiff, sign, total = _product_indices(N)
-        cm = c[absdiff]
-        cm_re = cm.real
-        cm_im = cm.imag * sign  # c_{-j} = conj(c_j)
-        cp = c[total]
-        T[1::2, 1::2] = cm_re + cp.real
-        T[1::2, 2::2] = cm_im - cp.imag
-        T[2::2, 1::2] = -(cm_im + cp.imag)
-        T[2::2, 2::2] = cm_re - cp.real
-    return T
+    I1, A1, I2, A2 = _product_gathers(n_harmonics)
+    head = c[: 2 * n_harmonics + 1]
+    v = np.concatenate((head.real, head.imag))
+    return A1 * v[I1] + A2 * v[I2]
 
 
 def to_real(c, n_harmonics):
