@@ -258,3 +258,51 @@ def test_small_frc_command_runs_without_numba(tmp_path):
                          capture_output=True, text=True, check=True).stdout.split()
     assert out[-2:] == ["0", "False"]
     assert (tmp_path / "o" / "frc.csv").exists()
+
+
+@pytest.mark.parametrize("case", ["gear_pair", "two_dof_gap", "forced_dead_zone"])
+def test_whole_curves_agree_between_kernels(case):
+    """The continuation takes the same steps on both kernel sets: same points, same special
+    points (kinds, located or not, frequencies), same stability."""
+    from geardyn.continuation.frc import frequency_response
+    from geardyn.io.config import loads_config
+    from oscillators import OSC_TOML
+
+    if case == "gear_pair":
+        gs = g.GearPair(f0=0.0, ct1=50.0, ct2=50.0, e0=0.1, J2=0.1).to_system()
+        system, span, N = gs.system, (gs.base_frequency(0.05), gs.base_frequency(0.6)), 15
+    elif case == "two_dof_gap":
+        system = loads_config(TWO_DOF_GAP).system
+        span, N = (0.5, 3.0), 15
+    else:
+        system, span, N = loads_config(OSC_TOML).system, (0.3, 2.5), 12
+    curves = {}
+    for choice in ("numba", "numpy"):
+        with kernels.using(choice):
+            curves[choice] = frequency_response(system, *span, N)
+    a, b = curves["numba"], curves["numpy"]
+    assert len(a.points) == len(b.points) > 20
+    _close(a.lam, b.lam, 1e-9)
+    _close(a.amplitude(), b.amplitude(), 1e-9)
+    assert [p.stability.stable for p in a.points] == [p.stability.stable for p in b.points]
+    sa = [(s.kind, s.located) for s in a.special_points]
+    assert sa == [(s.kind, s.located) for s in b.special_points] and sa
+    _close([s.omega for s in a.special_points], [s.omega for s in b.special_points], 1e-8)
+
+
+#: two unit masses on ground springs 1 and 1.5 coupled by a backlash spring (bench_toolbox)
+TWO_DOF_GAP = """
+[system]
+mass = [[1.0, 0.0], [0.0, 1.0]]
+damping = [[0.03, 0.0], [0.0, 0.03]]
+stiffness = [[1.0, 0.0], [0.0, 1.5]]
+[[system.backlash]]
+coordinate = [1.0, -1.0]
+load = [1.0, -1.0]
+stiffness = 1.0
+half_gap = 0.1
+[[system.forcing]]
+dof = 1
+harmonic = 1
+cos = 0.1
+"""
