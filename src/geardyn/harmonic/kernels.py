@@ -5,8 +5,9 @@ Two implementations with the same functions and results equal to round-off:
 * :mod:`geardyn.harmonic._kernels`, compiled by numba (cached on disk): the fastest per
   call, but the first call in a process pays numba's start-up (its import and one-time
   set-up, about 0.6 s here);
-* :mod:`geardyn.harmonic._kernels_np`, NumPy on whole arrays: no start-up, 2-10 times
-  slower per call, which for few harmonics is tens of microseconds.
+* :mod:`geardyn.harmonic._kernels_np`, NumPy on whole arrays: no start-up, about ten
+  times slower per evaluation (170 against 13-20 microseconds at 15 harmonics), two and a
+  half times on a whole curve, where the rest of the work is shared.
 
 Policies (:data:`CHOICES`): ``numba`` and ``numpy`` pin one; ``auto`` picks by the number
 of harmonics ``N`` of the basis, NumPy up to :data:`NUMPY_MAX_HARMONICS` and numba above.
