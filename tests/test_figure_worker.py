@@ -37,6 +37,19 @@ for case in sys.argv[2:]:  # one case per process: a fallback imports matplotlib
     report.append(f"{case}:started={w is not None}")
     if w is None:
         continue
+    if case == "idle":  # a command that fails before its figure: the worker just ends
+        import time
+        t = time.monotonic()
+        pid = w.pid
+        w.close()
+        gone = True
+        try:
+            os.kill(pid, 0)
+            gone = False
+        except ProcessLookupError:
+            pass
+        report.append(f"idle:closed_in_s<1={time.monotonic() - t < 1.0}:gone={gone}")
+        continue
     if case == "killed":
         os.kill(w.pid, signal.SIGKILL)
     w.submit(out / f"{case}.png", line_figure, 7, fail_in_worker=(case == "fails"))
@@ -55,7 +68,7 @@ print(" ".join(report))
 def test_worker_draws_the_same_bytes_and_falls_back(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "GEARDYN_FIGURE_WORKER"}
     report = []
-    for case in ("normal", "killed", "fails"):
+    for case in ("normal", "killed", "fails", "idle"):
         res = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path), case], env=env,
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
@@ -66,6 +79,8 @@ def test_worker_draws_the_same_bytes_and_falls_back(tmp_path):
     # a builder failing in the worker, and a killed worker: drawn in the parent instead
     assert "fails:written=['fails.png']:alive=False:pid=0" in report
     assert "killed:written=['killed.png']:alive=False:pid=0" in report
+    assert "idle:closed_in_s<1=True:gone=True" in report
+    assert not (tmp_path / "idle.png").exists()
     here = (tmp_path / "here.png").read_bytes()
     for name in ("normal", "fails", "killed"):
         assert (tmp_path / f"{name}.png").read_bytes() == here

@@ -20,6 +20,7 @@ its pipe (also when the parent is killed), and on SIGINT/SIGTERM at once.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import struct
@@ -30,6 +31,9 @@ from typing import Any
 
 ENV = "GEARDYN_FIGURE_WORKER"
 _HEADER = struct.Struct("<Q")
+#: longest wait for one figure (a worker that takes longer is killed and the figure is drawn
+#: in the parent); drawing takes about 0.1 s, importing matplotlib about 0.3 s
+REPLY_TIMEOUT = 120.0
 
 
 def _send(fd: int, obj: Any) -> None:
@@ -50,8 +54,15 @@ def _read_exact(fd: int, n: int) -> bytes | None:
     return b"".join(chunks)
 
 
-def _recv(fd: int) -> Any:
-    """The next message, ``None`` at end of file."""
+def _recv(fd: int, timeout: float | None = None) -> Any:
+    """The next message, ``None`` at end of file (or when nothing came within ``timeout``
+    seconds)."""
+    if timeout is not None:
+        import select
+
+        ready, _, _ = select.select([fd], [], [], timeout)
+        if not ready:
+            return None
     head = _read_exact(fd, _HEADER.size)
     if head is None:
         return None
@@ -96,7 +107,7 @@ class FigureWorker:
         deliver. Returns the paths written. The worker is then ended."""
         done: list[Path] = []
         for path, builder, args, kwargs, dpi in self._pending:
-            reply = _recv(self._from) if self.alive else None
+            reply = _recv(self._from, REPLY_TIMEOUT) if self.alive else None
             if reply is None or reply[0] != "ok":
                 self.alive = False
                 from geardyn.io.store import write_figure
@@ -108,7 +119,13 @@ class FigureWorker:
         return done
 
     def close(self) -> None:
-        """End the worker (closing its pipe) and reap it; idempotent."""
+        """End the worker and reap it; idempotent. An idle worker (nothing submitted, or
+        everything delivered) is terminated at once: it writes nothing then. One still
+        drawing (the parent failed after submitting) ends when its pipe closes after the
+        figure, or is killed after :data:`REPLY_TIMEOUT`."""
+        import signal
+        import time
+
         for fd in (self._to, self._from):
             try:
                 os.close(fd)
@@ -116,11 +133,21 @@ class FigureWorker:
                 pass
         self._to = self._from = -1
         if self.pid:
+            if not self._pending:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(self.pid, signal.SIGTERM)
+            deadline = time.monotonic() + REPLY_TIMEOUT
             try:
-                os.waitpid(self.pid, 0)
+                while os.waitpid(self.pid, os.WNOHANG) == (0, 0):
+                    if time.monotonic() > deadline:
+                        os.kill(self.pid, signal.SIGKILL)
+                        os.waitpid(self.pid, 0)
+                        break
+                    time.sleep(0.005)
             except ChildProcessError:
                 pass
             self.pid = 0
+        self._pending.clear()
         self.alive = False
 
 
