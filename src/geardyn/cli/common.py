@@ -7,8 +7,9 @@ functions that need them, so ``geardyn --help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 from geardyn.errors import ConfigError
@@ -153,6 +154,32 @@ def open_output(args: argparse.Namespace, command: str,
 
 
 # -- redrawing from a run folder (geardyn plot) ---------------------------------------------------
+
+
+@contextlib.contextmanager
+def figure_worker() -> Iterator[Any]:
+    """A command's figure worker for the block (``None`` where there is none; see
+    :mod:`geardyn.plots.worker`): started first, so that matplotlib is imported on the
+    other core while the command reads its inputs and computes; ended on the way out."""
+    from geardyn.plots import worker
+
+    figures = worker.start()
+    try:
+        yield figures
+    finally:
+        if figures is not None:
+            figures.close()
+
+
+def write_figure(out: Any, figures: Any, name: str, builder: Callable[..., Any], *args: Any,
+                 **kwargs: Any) -> None:
+    """``out.write_figure(name, builder(*args, **kwargs))``, by the figure worker
+    ``figures`` when there is one (the same bytes)."""
+    if figures is None:
+        out.write_figure(name, builder(*args, **kwargs))
+        return
+    figures.submit(out.reserve(name), builder, *args, **kwargs)
+    figures.finish()
 
 
 def saved_problem(directory: Any) -> Problem:

@@ -73,6 +73,11 @@ def _rel_diff(a, b) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    with common.figure_worker() as figures:  # imports matplotlib on the other core
+        return _run(args, figures)
+
+
+def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.cli.solve import checked_frequency
 
     problem = common.resolve_problem(args)
@@ -246,8 +251,8 @@ def run(args: argparse.Namespace) -> int:
         out.write_text("config.toml", problem.to_toml())
         out.write_netcdf("compare.nc", comparison_dataset(
             problem, both, record))
-        out.write_figure("compare.png", comparison_figure(problem, hb, nm, title=title,
-                                                          circles=circles))
+        common.write_figure(out, figures, "compare.png", comparison_figure, problem, hb, nm,
+                            title=title, circles=circles)
         if not ss.converged:
             raise NumericalError(
                 f"Newmark did not settle within {args.max_periods} periods at {where}: last "
@@ -272,11 +277,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def comparison_dataset(problem, both: dict, record: dict):  # noqa: ANN001, ANN201
-    """Self-describing :class:`xarray.Dataset` of a comparison (``compare.nc``): every column
-    of ``compare.csv`` over ``tau``, and ``compare.json`` (parameters, options, differences,
-    timings, version, command line) plus the figure settings as attributes."""
-    import xarray as xr
-
+    """Self-describing netCDF dataset (:func:`geardyn.io.netcdf3.dataset`) of a comparison
+    (``compare.nc``): every column of ``compare.csv`` over ``tau``, and ``compare.json``
+    (parameters, options, differences, timings, version, command line) plus the figure
+    settings as attributes."""
+    from geardyn.io import netcdf3
     from geardyn.io.results import units
     from geardyn.io.store import nc_attrs
 
@@ -296,7 +301,7 @@ def comparison_dataset(problem, both: dict, record: dict):  # noqa: ANN001, ANN2
                                            "units": u["tau"]})}
     attrs = {"title": "geardyn comparison: IHBM steady state vs Newmark from rest",
              **record, "config_toml": problem.to_toml()}
-    return xr.Dataset(data, coords=coords, attrs=nc_attrs(attrs))
+    return netcdf3.dataset(data, coords, nc_attrs(attrs))
 
 
 def replot(directory) -> list:

@@ -110,15 +110,9 @@ def _curves(problem, args):
 
 
 def run(args: argparse.Namespace) -> int:
-    from geardyn.plots import worker
-
     # frc.png is drawn on the other core, by a worker that imports matplotlib meanwhile
-    figures = worker.start()
-    try:
+    with common.figure_worker() as figures:
         return _run(args, figures)
-    finally:
-        if figures is not None:
-            figures.close()
 
 
 def _run(args: argparse.Namespace, figures) -> int:
@@ -567,7 +561,7 @@ def _write(problem, args, out, result, family_name, partial: bool = False,
     if partial:
         return
     if figures is not None:
-        figures.submit(out._record("frc.png"), figure, cols, points)
+        figures.submit(out.reserve("frc.png"), figure, cols, points)
     out.write_text("config.toml", problem.to_toml())
     from geardyn import __version__
     from geardyn.io.netcdf3 import table_dataset

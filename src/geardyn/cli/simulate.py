@@ -225,6 +225,11 @@ def integrate(system: Any, W: float, method: str, total: int, first: int, nsp: i
 
 
 def run(args: argparse.Namespace) -> int:
+    with common.figure_worker() as figures:  # imports matplotlib on the other core
+        return _run(args, figures)
+
+
+def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.io.config import resolve
 
     # every input is validated before the output folder is touched
@@ -337,8 +342,8 @@ def run(args: argparse.Namespace) -> int:
                  + ("every step recorded" if stride == 1 else f"every {stride}th step recorded"))
         out.write_netcdf("timeseries.nc", timeseries_dataset(
             problem, columns, poincare, attrs={**provenance, "figure": {"title": title}}))
-        out.write_figure("timeseries.png", timeseries_figure(problem, columns, poincare,
-                                                             title=title))
+        common.write_figure(out, figures, "timeseries.png", timeseries_figure, problem,
+                            columns, poincare, title=title)
         out.complete(steps=res.steps, wall_time_s=res.wall_time)
 
     mesh = problem.omega_mesh(omega)

@@ -60,6 +60,12 @@ def checked_frequency(args: argparse.Namespace, problem) -> tuple[float, float, 
 
 
 def run(args: argparse.Namespace) -> int:
+    # waveform.png is drawn on the other core, by a worker that imports matplotlib meanwhile
+    with common.figure_worker() as figures:
+        return _run(args, figures)
+
+
+def _run(args: argparse.Namespace, figures) -> int:
     # every input is validated before the output folder is touched
     problem = common.resolve_problem(args, solver={"samples": args.samples})
     common.warn_risky(problem)
@@ -97,11 +103,17 @@ def run(args: argparse.Namespace) -> int:
         record = solution_record(problem, sol, omega, **provenance)
         out.write_json("solution.json", record)
         columns = waveform_columns(problem, sol, samples)
+        if figures is not None:
+            figures.submit(out.reserve("waveform.png"), waveform_figure, problem, sol, omega,
+                           columns)
         out.write_csv("waveform.csv", columns)
         out.write_text("config.toml", problem.to_toml())
         out.write_netcdf("solution.nc", solution_dataset(problem, sol, omega, columns,
                                                          record=record, attrs=provenance))
-        out.write_figure("waveform.png", waveform_figure(problem, sol, omega, columns))
+        if figures is not None:
+            figures.finish()
+        else:
+            out.write_figure("waveform.png", waveform_figure(problem, sol, omega, columns))
         out.complete(converged=True, iterations=sol.iterations, residual=sol.residual)
 
     mesh = problem.omega_mesh(omega)

@@ -1,4 +1,12 @@
-"""A small netCDF3 writer for tables, so that writing a dataset does not import xarray."""
+"""A small netCDF3 writer, so that writing a dataset does not import xarray.
+
+``import xarray`` costs a command about 0.2 s, and xarray then loads dask and distributed
+through its chunk-manager discovery (another 0.35 s here). The files written here are the
+netCDF3 classic (CDF-1) files ``xarray.Dataset.to_netcdf(engine="scipy")`` writes for the
+same dataset, and read back with xarray as identical datasets (tested): float64 variables
+with ``_FillValue = NaN``, integers as int32, text as ``char`` with a ``string<N>``
+dimension and ``_Encoding = utf-8``, attributes as text, int32 or float64.
+"""
 
 from __future__ import annotations
 
@@ -20,17 +28,57 @@ def table_dataset(cols: dict[str, list], attrs: dict) -> NetCDF3:
             data[k] = np.array(["" if a is None else a for a in v], dtype=str)
         else:
             data[k] = np.array([np.nan if a is None else float(a) for a in v])
-    return NetCDF3(n, data, attrs)
+    return dataset({k: ("point", v) for k, v in data.items()},
+                   {"point": ("point", np.arange(n, dtype=np.int32))}, attrs)
+
+
+def dataset(data_vars: dict, coords: dict | None = None, attrs: dict | None = None
+            ) -> NetCDF3:
+    """A dataset given as ``xarray.Dataset(data_vars, coords, attrs)`` takes it: each entry
+    ``name: (dims, values)`` or ``(dims, values, attributes)``, ``dims`` a name or a tuple.
+    Dimension sizes come from the values (conflicting sizes raise ``ValueError``)."""
+    import numpy as np
+
+    sizes: dict[str, int] = {}
+    variables = []
+    specs = [(name, spec, False) for name, spec in data_vars.items()]
+    specs += [(name, spec, True) for name, spec in (coords or {}).items()]
+    for name, spec, _ in specs:
+        dims, values = spec[0], np.asarray(spec[1])
+        var_attrs = dict(spec[2]) if len(spec) > 2 else {}
+        dims = (dims,) if isinstance(dims, str) else tuple(dims)
+        if values.ndim != len(dims):
+            raise ValueError(f"{name}: {values.ndim}-D values for dimensions {dims}")
+        for d, n in zip(dims, values.shape, strict=True):
+            if sizes.setdefault(d, n) != n:
+                raise ValueError(f"{name}: dimension {d} has size {n}, elsewhere {sizes[d]}")
+        variables.append((name, dims, values, var_attrs))
+    # CF "coordinates" attributes, as xarray writes them: each data variable names the
+    # non-dimension coordinates that fit its dimensions; the others go to the global one
+    is_coord = {name: c for name, _, c in specs}
+    extra = sorted(name for name, dims, _, _ in variables
+                   if is_coord[name] and dims != (name,))
+    used: set[str] = set()
+    for name, dims, _, var_attrs in variables:
+        if is_coord[name]:
+            continue
+        fits = [c for c in extra if set(next(v[1] for v in variables if v[0] == c)) <= set(dims)]
+        if fits:
+            var_attrs["coordinates"] = " ".join(fits)
+            used.update(fits)
+    attrs = dict(attrs or {})
+    if set(extra) - used:
+        attrs["coordinates"] = " ".join(c for c in extra if c not in used)
+    return NetCDF3(sizes, variables, attrs)
 
 
 class NetCDF3:
-    """A netCDF3 classic (CDF-1) file of 1-D variables along ``point`` (float64, or text as
-    ``char`` with a ``string<N>`` dimension and ``_Encoding = utf-8``), an int32 ``point``
-    coordinate and global attributes (str, int, float): the layout and conventions of
-    ``xarray.Dataset.to_netcdf(engine="scipy")``, which reads it back as the same dataset."""
+    """A netCDF3 classic (CDF-1) file: dimensions ``sizes`` (name -> length), ``variables``
+    ``(name, dims, values, attributes)`` (float, integer or text values) and global
+    attributes (str, int, float); see the module text for the conventions."""
 
-    def __init__(self, n: int, data: dict, attrs: dict) -> None:
-        self.n, self.data, self.attrs = n, data, attrs
+    def __init__(self, sizes: dict, variables: list, attrs: dict | None = None) -> None:
+        self.sizes, self.variables, self.attrs = dict(sizes), list(variables), attrs or {}
 
     def to_netcdf(self, path=None, engine: str = "scipy") -> bytes:  # noqa: ARG002
         import struct
@@ -58,21 +106,25 @@ class NetCDF3:
                     out += name(k) + struct.pack(">iid", 6, 1, float(v))
             return out
 
-        dims = {"point": self.n}
+        dims = dict(self.sizes)
         variables = []  # (name, dim names, type, attrs, payload)
-        for k, v in self.data.items():
-            if v.dtype.kind == "U":
-                enc = [a.encode() for a in v.tolist()]
-                width = max([1, *map(len, enc)])
+        for k, vd, v, va in self.variables:
+            v = np.asarray(v)
+            if v.dtype.kind in "US":
+                flat = [a.encode() if isinstance(a, str) else bytes(a)
+                        for a in v.ravel().tolist()]
+                width = max([1, *map(len, flat)])
                 dim = f"string{width}"
                 dims.setdefault(dim, width)
-                payload = b"".join(e.ljust(width, b"\0") for e in enc)
-                variables.append((k, ("point", dim), 2, {"_Encoding": "utf-8"}, payload))
+                payload = b"".join(e.ljust(width, b"\0") for e in flat)
+                variables.append((k, (*vd, dim), 2, {**va, "_Encoding": "utf-8"}, payload))
+            elif v.dtype.kind in "iub":
+                if v.size and (v.min() < -(2**31) or v.max() >= 2**31):
+                    raise ValueError(f"{k}: integers beyond int32 do not fit netCDF3")
+                variables.append((k, vd, 4, va, np.asarray(v, dtype=">i4").tobytes()))
             else:
-                variables.append((k, ("point",), 6, {"_FillValue": float("nan")},
+                variables.append((k, vd, 6, {**va, "_FillValue": float("nan")},
                                   np.asarray(v, dtype=">f8").tobytes()))
-        variables.append(("point", ("point",), 4, {},
-                          np.arange(self.n, dtype=">i4").tobytes()))
         dim_ids = {d: i for i, d in enumerate(dims)}
         head = b"CDF\x01" + struct.pack(">i", 0)
         head += struct.pack(">ii", 0x0A, len(dims)) + b"".join(

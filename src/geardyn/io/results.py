@@ -125,7 +125,8 @@ def solution_record(problem: Problem, sol: Any, omega: float, **extra: Any) -> d
 def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str, np.ndarray],
                      *, record: dict[str, Any] | None = None,
                      attrs: dict[str, Any] | None = None) -> Any:
-    """Self-describing :class:`xarray.Dataset` of the solution (``solution.nc``).
+    """Self-describing netCDF dataset of the solution (``solution.nc``; see
+    :func:`geardyn.io.netcdf3.dataset`).
 
     Variables: ``coefficients(dof, coefficient)`` with ``harmonic_number`` and
     ``component`` (mean/cos/sin) per coefficient, the waveform ``x, v (dof, tau)``,
@@ -134,8 +135,7 @@ def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str
     convergence data, the geardyn version and whatever ``attrs`` adds (the command line).
     ``record`` is :func:`solution_record`'s result if already at hand (saves recomputing it).
     """
-    import xarray as xr
-
+    from geardyn.io import netcdf3
     from geardyn.io.store import nc_attrs
 
     u = units(problem)
@@ -198,7 +198,7 @@ def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str
     }
     if problem.gear is not None:
         meta["dimensionless"] = record["dimensionless"]
-    return xr.Dataset(data_vars, coords=coords, attrs=nc_attrs(meta))
+    return netcdf3.dataset(data_vars, coords, nc_attrs(meta))
 
 
 def waveform_figure(problem: Problem, sol: Any, omega: float,
@@ -312,15 +312,15 @@ def poincare_columns(problem: Problem, periods: np.ndarray, tau: np.ndarray, x: 
 def timeseries_dataset(problem: Problem, columns: dict[str, np.ndarray],
                        poincare: dict[str, np.ndarray], *,
                        attrs: dict[str, Any] | None = None) -> Any:
-    """Self-describing :class:`xarray.Dataset` of a time response (``timeseries.nc``).
+    """Self-describing netCDF dataset of a time response (``timeseries.nc``; see
+    :func:`geardyn.io.netcdf3.dataset`).
 
     Variables ``x, v (dof, tau)``, ``q, u (element, tau)``, ``dte_m (tau)`` for a gear pair,
     and the Poincare samples ``poincare_x, poincare_v (dof, period)``, ``poincare_q
     (element, period)`` with coordinate ``poincare_tau (period)``. ``attrs`` (parameters,
     integrator settings, statistics) become netCDF3 attributes (JSON strings for tables).
     """
-    import xarray as xr
-
+    from geardyn.io import netcdf3
     from geardyn.io.store import nc_attrs
 
     u = units(problem)
@@ -374,7 +374,7 @@ def timeseries_dataset(problem: Problem, columns: dict[str, np.ndarray],
     }
     if problem.gear is not None:
         meta["dimensionless"] = problem.gear.pair.dimensionless()
-    return xr.Dataset(data_vars, coords=coords, attrs=nc_attrs(meta))
+    return netcdf3.dataset(data_vars, coords, nc_attrs(meta))
 
 
 def parameter_line(problem: Problem) -> str:

@@ -390,6 +390,11 @@ class OutputFolder:
             self.outputs.append(name)
         return self.file(name)
 
+    def reserve(self, name: str) -> Path:
+        """Record ``name`` as an output and return its path, for a file another process
+        writes (a figure worker, :mod:`geardyn.plots.worker`)."""
+        return self._record(name)
+
     def write_json(self, name: str, obj: Any) -> Path:
         return write_json(self._record(name), obj)
 

@@ -1,4 +1,5 @@
-"""A helper process that draws a command's figure on the second core while it computes.
+"""A helper process that draws a command's figure on the second core while it computes
+(``solve``, ``simulate``, ``compare``, ``frc``: :func:`geardyn.cli.common.figure_worker`).
 
 Importing matplotlib costs a console command about 0.2 s and drawing a figure about 0.1 s;
 for a short command (``geardyn frc`` on a 2-DOF pair computes in about 0.25 s) that is a
