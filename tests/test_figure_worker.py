@@ -112,3 +112,24 @@ def test_frc_command_png_is_the_same_with_and_without_the_worker(tmp_path):
         pngs.append((out / "frc.png").read_bytes())
         assert "frc.png" in (out / "run.json").read_text()
     assert pngs[0] == pngs[1]
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+@pytest.mark.parametrize("argv,png", [
+    ("solve --preset paper --omega 0.25", "waveform.png"),
+    ("simulate --preset paper --omega 0.25 --periods 5", "timeseries.png"),
+    ("compare --preset paper --omega 0.25", "compare.png"),
+])
+def test_commands_hand_their_figure_to_the_worker(tmp_path, argv, png):
+    code = ("import sys, geardyn.plots as gp\n"
+            "gp.LEAN_IMPORT = True  # as the console script sets it\n"
+            "from geardyn.cli.main import main\n"
+            "rc = main(sys.argv[1:])\n"
+            "print(rc, 'matplotlib' in sys.modules)\n")
+    env = {k: v for k, v in os.environ.items() if k != "GEARDYN_FIGURE_WORKER"}
+    out = subprocess.run([sys.executable, "-c", code, *argv.split(), "--out", str(tmp_path)],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-2:] == ["0", "False"]  # drawn by the worker, not here
+    assert (tmp_path / png).stat().st_size > 10_000
+    assert png in (tmp_path / "run.json").read_text()
