@@ -8,6 +8,8 @@ child: under load the wall time also counts the waiting for a core, the CPU time
 
 * ``geardyn --help`` (imports every subcommand module, nothing heavy);
 * ``geardyn check --preset table1`` (config: pydantic; no numerics);
+* ``geardyn solve --preset paper --omega 0.25`` with the figure worker (the default) and
+  with ``GEARDYN_FIGURE_WORKER=0`` (the figure drawn in the process);
 * ``geardyn frc --preset paper --from 0.2 --to 0.45 --out DIR --force`` twice:
   ``fresh`` into an empty folder every time (computes the curve: numba kernels loaded from
   numba's on-disk cache, the Floquet multipliers, the files with frc.png), and ``rerun``
@@ -40,6 +42,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import emit_json, header  # noqa: E402
 
 FRC = ["frc", "--preset", "paper", "--from", "0.2", "--to", "0.45"]
+SOLVE = ["solve", "--preset", "paper", "--omega", "0.25"]
 
 
 def console_script(explicit: str | None) -> list[str]:
@@ -54,12 +57,13 @@ def console_script(explicit: str | None) -> list[str]:
     return [found] if found else [sys.executable, "-m", "geardyn.cli.main"]
 
 
-def run_once(cmd: list[str]) -> tuple[float, float]:
-    """(wall, user + sys CPU) seconds of one run of ``cmd`` (output discarded; must exit 0)."""
+def run_once(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall, user + sys CPU) seconds of one run of ``cmd`` (output discarded; must exit 0);
+    ``env``: extra environment variables."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                          timeout=600)
+                          timeout=600, env={**os.environ, **(env or {})})
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -68,17 +72,17 @@ def run_once(cmd: list[str]) -> tuple[float, float]:
     return wall, cpu
 
 
-def timed(name: str, make_cmd, repeats: int, prepare=None) -> dict:
+def timed(name: str, make_cmd, repeats: int, prepare=None, env: dict | None = None) -> dict:
     """Run ``make_cmd()`` once untimed (warm file cache, numba cache, font cache), then
-    ``repeats`` times; ``prepare()`` before every run."""
+    ``repeats`` times; ``prepare()`` before every run; ``env``: extra variables."""
     if prepare:
         prepare()
-    run_once(make_cmd())
+    run_once(make_cmd(), env)
     walls, cpus = [], []
     for _ in range(repeats):
         if prepare:
             prepare()
-        w, c = run_once(make_cmd())
+        w, c = run_once(make_cmd(), env)
         walls.append(w)
         cpus.append(c)
     return {"name": name, "median_s": statistics.median(walls), "min_s": min(walls),
@@ -131,6 +135,12 @@ def main(argv: list[str] | None = None) -> int:
                   prepare=empty_fresh),
             timed("geardyn frc ... (rerun: resumes, no numerics)",
                   lambda: [*geardyn, *FRC, "--out", str(rerun), "--force"], repeats),
+            timed("geardyn solve --preset paper --omega 0.25",
+                  lambda: [*geardyn, *SOLVE, "--out", str(fresh), "--force"], repeats,
+                  prepare=empty_fresh),
+            timed("geardyn solve ... (figure in-process)",
+                  lambda: [*geardyn, *SOLVE, "--out", str(fresh), "--force"], repeats,
+                  prepare=empty_fresh, env={"GEARDYN_FIGURE_WORKER": "0"}),
         ]
         width = max(len(r["name"]) for r in results)
         print(f"\n{'command':<{width}}  median [s]  min [s]  max [s]  cpu [s]")

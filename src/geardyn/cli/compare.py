@@ -26,7 +26,7 @@ period and write to --out DIR:
                 steps per period, harmonics, impact regimes, every parameter
   compare.csv   both waveforms on the Newmark grid: tau, then each column of
                 waveform.csv as NAME_ihbm and NAME_newmark
-  compare.nc    all of it as a netCDF (xarray) dataset: the waveforms, every parameter,
+  compare.nc    all of it as a netCDF dataset (xarray reads it): the waveforms, every parameter,
                 option and result of compare.json, the geardyn version and the command line
   config.toml   the resolved input;  run.json  the run manifest
 Both timings run with BLAS pinned to one thread, after a warm-up that compiles the kernels

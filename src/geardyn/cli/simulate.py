@@ -24,7 +24,7 @@ Integrate the equations of motion over --periods P base periods T = 2 pi / W (af
                   to the end of the last); 'period' is k
   timeseries.png  the DOFs, dte (or q_e) with the gap boundaries E +- b, and the Poincare
                   section (q, dq/dtau) at tau = k T
-  timeseries.nc   all of it as a netCDF (xarray) dataset, with the settings and counters
+  timeseries.nc   all of it as a netCDF dataset (xarray reads it), with the settings and counters
   config.toml     the resolved input (rerun with --config);  run.json  the run manifest
 --omega is dimensionless: for a gear pair the rotational frequency omega = w1/w0 of gear 1
 (w0 = sqrt(kt1/J1)/4 rad/s), mapped to the base frequency W (W = z1 omega with f0 = 0, the

@@ -16,7 +16,7 @@ method and write to --out DIR:
                  iterations, residual, impact regime per element, every parameter used
   waveform.csv   one period: tau,x1,x2,q,dte_m,u,v1,v2 (gear pair) or
                  tau,x1..xn,q1..qm,u1..um,v1..vn (generic system)
-  waveform.png   the waveform;  solution.nc  all of it as a netCDF (xarray) dataset
+  waveform.png   the waveform;  solution.nc  all of it as a netCDF dataset (xarray reads it)
   config.toml    the resolved input (rerun with --config);  run.json  the run manifest
 --omega is dimensionless: for a gear pair the rotational frequency omega = w1/w0 of gear 1
 (w0 = sqrt(kt1/J1)/4 rad/s), mapped to the base frequency W (W = z1 omega without torque
