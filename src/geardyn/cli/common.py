@@ -171,15 +171,22 @@ def figure_worker() -> Iterator[Any]:
             figures.close()
 
 
+def start_figure(out: Any, figures: Any, name: str, builder: Callable[..., Any], *args: Any,
+                 **kwargs: Any) -> Callable[[], None]:
+    """Hand ``builder(*args, **kwargs)`` (the figure ``name`` of ``out``) to the figure
+    worker ``figures``, which draws it while the caller writes its other files; returns the
+    call that waits for it. Without a worker that call draws the figure here (the same
+    bytes either way)."""
+    if figures is None:
+        return lambda: out.write_figure(name, builder(*args, **kwargs))
+    figures.submit(out.reserve(name), builder, *args, **kwargs)
+    return figures.finish
+
+
 def write_figure(out: Any, figures: Any, name: str, builder: Callable[..., Any], *args: Any,
                  **kwargs: Any) -> None:
-    """``out.write_figure(name, builder(*args, **kwargs))``, by the figure worker
-    ``figures`` when there is one (the same bytes)."""
-    if figures is None:
-        out.write_figure(name, builder(*args, **kwargs))
-        return
-    figures.submit(out.reserve(name), builder, *args, **kwargs)
-    figures.finish()
+    """:func:`start_figure` and wait for it."""
+    start_figure(out, figures, name, builder, *args, **kwargs)()
 
 
 def saved_problem(directory: Any) -> Problem:

@@ -560,8 +560,7 @@ def _write(problem, args, out, result, family_name, partial: bool = False,
     out.write_json("points.json", points)
     if partial:
         return
-    if figures is not None:
-        figures.submit(out.reserve("frc.png"), figure, cols, points)
+    frc_png = common.start_figure(out, figures, "frc.png", figure, cols, points)
     out.write_text("config.toml", problem.to_toml())
     from geardyn import __version__
     from geardyn.io.netcdf3 import table_dataset
@@ -569,10 +568,7 @@ def _write(problem, args, out, result, family_name, partial: bool = False,
     nc_meta = {"geardyn_version": __version__, **meta, "config_toml": problem.to_toml(),
                "title": "geardyn amplitude-frequency curve (frc)"}
     out.write_netcdf("frc.nc", table_dataset(cols, nc_attrs(nc_meta)))
-    if figures is not None:
-        figures.finish()
-    else:
-        out.write_figure("frc.png", figure(cols, points))
+    frc_png()
 
 
 def figure(cols: dict[str, list], points: dict):

@@ -103,17 +103,13 @@ def _run(args: argparse.Namespace, figures) -> int:
         record = solution_record(problem, sol, omega, **provenance)
         out.write_json("solution.json", record)
         columns = waveform_columns(problem, sol, samples)
-        if figures is not None:
-            figures.submit(out.reserve("waveform.png"), waveform_figure, problem, sol, omega,
-                           columns)
+        waveform_png = common.start_figure(out, figures, "waveform.png", waveform_figure,
+                                           problem, sol, omega, columns)
         out.write_csv("waveform.csv", columns)
         out.write_text("config.toml", problem.to_toml())
         out.write_netcdf("solution.nc", solution_dataset(problem, sol, omega, columns,
                                                          record=record, attrs=provenance))
-        if figures is not None:
-            figures.finish()
-        else:
-            out.write_figure("waveform.png", waveform_figure(problem, sol, omega, columns))
+        waveform_png()
         out.complete(converged=True, iterations=sol.iterations, residual=sol.residual)
 
     mesh = problem.omega_mesh(omega)

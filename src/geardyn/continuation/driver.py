@@ -128,6 +128,7 @@ class Continuation:
         self.special_points: list[SpecialPoint] = []
         self.stop_reason = "not started"
         self.last_residual = float("nan")
+        self._kernels = None  # the module of the dense bordered solves, set on first use
         #: arclength of the next step (set before every point is yielded: with the points and
         #: the special points it is the whole state a resumed run needs)
         self.next_ds = options.ds
@@ -171,20 +172,18 @@ class Continuation:
         """Solve ``[[JA, Jl], [row, corner]] y = rhs`` (the pseudo-arclength system)."""
         if not isinstance(JA, np.ndarray):
             return self._structured_bordered(JA, Jl, row, corner, rhs)
-        # the kernels of the problem's basis (a problem without one: by the matrix size)
-        basis = getattr(self.problem, "basis", None)
-        kn = kernels.select(basis.n_harmonics if basis is not None else JA.shape[0])
+        if self._kernels is None:  # chosen once: the kernels of the problem's basis
+            basis = getattr(self.problem, "basis", None)
+            self._kernels = kernels.select(basis.n_harmonics if basis is not None
+                                           else JA.shape[0])
         args = [np.ascontiguousarray(a, dtype=float) for a in (JA, Jl, row)]
         try:
-            return kn.bordered_solve(*args, float(corner), np.ascontiguousarray(rhs, dtype=float))
+            return self._kernels.bordered_solve(*args, float(corner),
+                                                np.ascontiguousarray(rhs, dtype=float))
         except np.linalg.LinAlgError:
-            n = JA.shape[0]
-            Z = np.empty((n + 1, n + 1))
-            Z[:n, :n] = JA
-            Z[:n, n] = Jl
-            Z[n, :n] = row
-            Z[n, n] = corner
-            return np.linalg.lstsq(Z, rhs, rcond=None)[0]
+            from geardyn.harmonic._kernels_np import bordered_matrix
+
+            return np.linalg.lstsq(bordered_matrix(JA, Jl, row, corner), rhs, rcond=None)[0]
 
     def _structured_bordered(self, JA, Jl, row, corner, rhs) -> np.ndarray:
         """Bordered solve with a structured Jacobian: GMRES preconditioned by the reference

@@ -51,16 +51,13 @@ def _values(c, t):
     return c[0].real + 2.0 * (_powers(c, t) @ c[1:]).real
 
 
-def _derivatives(c, t, orders):
-    """Columns: the signal's derivatives of the given ``orders`` at the phases ``t``."""
+def _value_slope(c, t):
+    """The signal and its first derivative at the phase ``t`` (a float)."""
     if c.size == 1:
-        return np.zeros((t.size, len(orders)))
-    n = np.arange(1, c.size)
-    W = np.stack([(1j * n) ** k * c[1:] for k in orders], axis=1)
-    out = 2.0 * (_powers(c, t) @ W).real
-    if 0 in orders:
-        out[:, orders.index(0)] += c[0].real
-    return out
+        return c[0].real, 0.0
+    n1 = 1j * np.arange(1, c.size)
+    p = np.exp(t * n1) * c[1:]
+    return c[0].real + 2.0 * float(p.sum().real), 2.0 * float((n1 * p).sum().real)
 
 
 def _brackets(d, levels):
@@ -124,9 +121,8 @@ def _safeguarded(c, level, lo, flo, fhi, h, tiny):
     hi = lo + h
     t = lo + h * flo / (flo - fhi)
     for _ in range(60):
-        fd = _derivatives(c, np.array([t]), (0, 1))[0]
-        f = fd[0] - level
-        df = fd[1]
+        f, df = _value_slope(c, t)
+        f -= level
         if np.sign(f) == np.sign(flo):
             lo, flo = t, f
         else:
@@ -431,15 +427,20 @@ def u_spectrum(u_real, n_grid):
     return spectrum(to_complex(u_real), n_grid)
 
 
-def bordered_solve(JA, col, row, corner, rhs):
-    """Solve ``[[JA, col], [row, corner]] y = rhs`` by LU (raises on exact singularity)."""
+def bordered_matrix(JA, col, row, corner):
+    """``[[JA, col], [row, corner]]``."""
     n = JA.shape[0]
     Z = np.empty((n + 1, n + 1))
     Z[:n, :n] = JA
     Z[:n, n] = col
     Z[n, :n] = row
     Z[n, n] = corner
-    return np.linalg.solve(Z, rhs)
+    return Z
+
+
+def bordered_solve(JA, col, row, corner, rhs):
+    """Solve ``[[JA, col], [row, corner]] y = rhs`` by LU (raises on exact singularity)."""
+    return np.linalg.solve(bordered_matrix(JA, col, row, corner), rhs)
 
 
 def element_u_spectrum(X, coordinate, neg_offset, n_grid):

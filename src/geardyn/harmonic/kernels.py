@@ -75,9 +75,10 @@ def command_defaults() -> Iterator[None]:
     """The policy of a console command: ``auto``, unless :func:`using` or
     ``GEARDYN_KERNELS`` already set one (a command run by another, as the paper pipeline
     runs its stages, keeps the caller's)."""
-    if _override or _env():
-        if _env():
-            _check(_env(), ENV)
+    env = _env()
+    if _override or env:
+        if env:
+            _check(env, ENV)
         yield
         return
     with using("auto"):

@@ -56,13 +56,14 @@ def dataset(data_vars: dict, coords: dict | None = None, attrs: dict | None = No
     # CF "coordinates" attributes, as xarray writes them: each data variable names the
     # non-dimension coordinates that fit its dimensions; the others go to the global one
     is_coord = {name: c for name, _, c in specs}
+    dims_of = {name: set(dims) for name, dims, _, _ in variables}
     extra = sorted(name for name, dims, _, _ in variables
                    if is_coord[name] and dims != (name,))
     used: set[str] = set()
     for name, dims, _, var_attrs in variables:
         if is_coord[name]:
             continue
-        fits = [c for c in extra if set(next(v[1] for v in variables if v[0] == c)) <= set(dims)]
+        fits = [c for c in extra if dims_of[c] <= set(dims)]
         if fits:
             var_attrs["coordinates"] = " ".join(fits)
             used.update(fits)
