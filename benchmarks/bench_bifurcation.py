@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from geardyn import GearPair
-from geardyn.analysis.bifurcation import SweepPlan, parameter, run_sweep
+from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
 from geardyn.analysis.poincare import RecordSettings, steps_and_samples
 from geardyn.sweeps.executor import ProcessExecutor, SerialExecutor, cpu_count
 from geardyn.sweeps.store import ChunkStore

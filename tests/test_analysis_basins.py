@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 import geardyn as g
-from geardyn.analysis.basins import (
+from geardyn.studies.basins import (
     BasinPlan,
     basins,
     basins_dataset,
-    basins_figure,
     default_ranges,
     identify_attractors,
     run_basins,
@@ -82,17 +81,20 @@ def test_ids_do_not_depend_on_the_executor(result):
         assert np.array_equal(a.q, b.q) and a.motion == b.motion
 
 
-def test_grid_plan_outputs_and_validation(result):
+def test_grid_plan_outputs_and_validation(result, tmp_path):
     plan = result.plan
     x0, v0 = plan.initial(2, 3)
     assert x0[0] == plan.x_values[3] and v0[0] == plan.v_values[2]
     cols = result.columns()
     assert list(cols)[:5] == ["x0", "v0", "attractor", "motion", "period"]
     assert len(cols["x0"]) == 45 and set(cols["attractor"]) == {1, 2}
-    ds = basins_dataset(result)
+    ds = result.to_dataset()
     assert ds["attractor"].shape == (5, 9)
-    fig = basins_figure(result, title="t")
-    assert fig.axes[0].get_xlabel().startswith("x1(0)")
+    assert np.array_equal(ds["attractor"].values, result.ids)
+    assert basins_dataset(result).sizes == {"v0": 5, "x0": 9}
+    written = result.write(tmp_path / "b")
+    assert {p.name for p in written} >= {"basins.csv", "attractors.json", "basins.nc",
+                                         "basins.png"}
     (xr, vr) = default_ranges(oscillator(), 0.52)
     assert xr == pytest.approx((1.2 - 3.0, 1.2 + 3.0)) and vr == pytest.approx((-3.0, 3.0))
     with pytest.raises(ConfigError):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import geardyn as g
-from geardyn.analysis.bifurcation import (
+from geardyn.studies.bifurcation import (
     SweepPlan,
     bifurcation,
     initial_state,
@@ -19,7 +19,7 @@ from geardyn.analysis.bifurcation import (
 from geardyn.analysis.classify import ClassifyOptions, classify, detect_period, spectrum
 from geardyn.analysis.poincare import AttractorRecord, RecordSettings, record_attractor
 from geardyn.errors import ConfigError
-from geardyn.harmonic.newton import solve_periodic
+from geardyn.continuation.start import solve_periodic
 from geardyn.io.config import loads_config
 from geardyn.stability.floquet import floquet
 from oscillators import OSC_TOML

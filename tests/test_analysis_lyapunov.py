@@ -12,7 +12,7 @@ import geardyn as g
 from geardyn.analysis.classify import classify
 from geardyn.analysis.lyapunov import floquet_exponent, largest_lyapunov
 from geardyn.analysis.poincare import RecordSettings, record_attractor
-from geardyn.harmonic.newton import solve_periodic
+from geardyn.continuation.start import solve_periodic
 from geardyn.integrate import NewmarkOptions, simulate
 from geardyn.integrate.tangent import run_tangent
 from geardyn.stability.floquet import floquet

@@ -357,8 +357,9 @@ def test_lean_matplotlib_import_draws_the_same_png(tmp_path):
     code = textwrap.dedent("""\
         import sys
         import geardyn.plots as plots
+        from geardyn.plots.frc import frc_figure
         plots.LEAN_IMPORT = sys.argv[1] == "lean"
-        fig = plots.frc_figure(
+        fig = frc_figure(
             [{"omega": [0.1, 0.2, 0.3, 0.4], "amplitude": [1.0, 2.0, 1.5, 0.5],
               "stable": [True, True, False, True],
               "impact": ["no_impact", "single_sided", "single_sided", "no_impact"]}],

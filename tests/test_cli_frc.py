@@ -8,6 +8,7 @@ import json
 import pytest
 
 from geardyn.cli.main import main
+from geardyn.io.config import as_problem
 
 HARDENING = """
 [system]
@@ -111,24 +112,28 @@ def test_frc_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, needle
     assert not out.exists()
 
 
-def test_frc_resume_skips_finished_curves(tmp_path, capsys):
-    out = tmp_path / "res"
-    argv = ["frc", "--preset", "table1", "--set", "f0=0", "--from", "0.1", "--to", "0.4",
-            "--family", "e0=0.3,1", "--harmonics", "6", "--no-stability", "--out", str(out)]
-    assert main(argv) == 0
-    first = (out / "frc.csv").read_text()
-    ck = json.loads((out / "frc.checkpoint.json").read_text())
-    assert len(ck["curves"]) == 2
-    # simulate an interruption after the first curve: drop the second from the checkpoint
-    ck["curves"] = ck["curves"][:1]
-    marker = ck["curves"][0]["rows"][0]
-    marker["amplitude"] = 12345.0  # a finished curve is reused, not recomputed
-    (out / "frc.checkpoint.json").write_text(json.dumps(ck))
-    (out / "frc.csv").unlink()
-    assert main(argv) == 0
-    again = read_csv(out / "frc.csv")
-    assert float(again[0]["amplitude"]) == 12345.0
-    assert len(again) == len(first.strip().splitlines()) - 1
+def test_frc_resume_skips_finished_curves(tmp_path):
+    """A journaled study reuses the finished curves of an interrupted run: their points come
+    from the journal (a tampered value shows it), only the missing curve is computed."""
+    from geardyn.continuation.journal import Journal
+    from geardyn.studies.frc import frc
+
+    journal = tmp_path / "frc.journal.jsonl"
+    kw = dict(family=("e0", [0.3, 1.0]), stability=False, journal=journal)
+    problem = as_problem("table1", sets={"f0": 0.0}, harmonics=6)
+    first = frc(problem, 0.1, 0.4, **kw)
+    n0 = len(first.curves[0].rows)
+    assert first.success and len(first.curves) == 2 and n0 > 10
+    records = Journal(journal).load()
+    # an interruption after the first curve: only its records (and the header) remain
+    kept = [r for r in records if "k" not in r or r["k"].startswith("0:")]
+    kept[1]["row"]["amplitude"] = 12345.0  # a finished curve is reused, not recomputed
+    journal.write_text("".join(json.dumps(r) + "\n" for r in kept))
+    again = frc(problem, 0.1, 0.4, **kw)
+    assert again.rows[0]["amplitude"] == 12345.0
+    assert again.restored_points == n0
+    assert again.computed_points == len(first.rows) - n0
+    assert [r["omega"] for r in again.rows] == [r["omega"] for r in first.rows]
 
 
 def test_frc_period_doubling_switches_to_period_two(tmp_path):
@@ -154,7 +159,7 @@ def test_frc_period_doubling_switches_to_period_two(tmp_path):
 def test_frc_png_draws_period_two_branches_in_their_own_legended_style(tmp_path):
     from matplotlib.colors import to_rgba
 
-    from geardyn.cli import frc
+    from geardyn.plots import frc
 
     cfg = tmp_path / "pre.toml"
     cfg.write_text(HARDENING.replace("stiffness = [[1.0]]", "stiffness = [[0.0]]")

@@ -166,9 +166,8 @@ def test_fuzz_vocabulary_can_succeed(argv):
 
 # ---- every subcommand -------------------------------------------------------------------------
 
-import geardyn.analysis.basins as basins_module  # noqa: E402
+import geardyn.studies.basins as basins_module  # noqa: E402
 import geardyn.analysis.poincare as poincare_module  # noqa: E402
-import geardyn.cli.simulate as simulate_cli  # noqa: E402
 import geardyn.integrate as integrate_module  # noqa: E402
 import geardyn.sweeps.executor as executor_module  # noqa: E402
 
@@ -202,17 +201,16 @@ def cheap_everything():
     """Every fuzzed run stays small whatever the arguments ask for: at most 4 harmonics, a few
     integrated periods, a 2 x 2 basin grid, a few Newmark periods to settle, no process
     pool (the executor options are still validated by the real code)."""
-    real = (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+    real = (integrate_module.steady_state, integrate_module.simulate, poincare_module.RecordSettings,
             basins_module.BasinPlan, executor_module.make_executor)
 
     def steady_state(*args, **kwargs):
         kwargs["max_periods"] = min(kwargs.get("max_periods", 30), 30)
         return real[0](*args, **kwargs)
 
-    def integrate(system, W, method, total, first, nsp, stride, x0, v0):
-        first = min(first, 2)
-        return real[1](system, W, method, first + min(total - first, 3), first, nsp, stride,
-                       x0, v0)
+    def simulate(system, W, periods, *args, transient_periods=0, **kwargs):
+        return real[1](system, W, min(periods, 3), *args,
+                       transient_periods=min(transient_periods, 2), **kwargs)
 
     def record_settings(*, transient=300, record=100, **kwargs):
         return real[2](transient=min(transient, 6), record=max(4, min(record, 6)), **kwargs)
@@ -224,14 +222,14 @@ def cheap_everything():
         real[4](*args, **kwargs).close()  # validates (and never connects: no '://' in vocab)
         return executor_module.SerialExecutor()
 
-    (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+    (integrate_module.steady_state, integrate_module.simulate, poincare_module.RecordSettings,
      basins_module.BasinPlan, executor_module.make_executor) = (
-        steady_state, integrate, record_settings, basin_plan, make_executor)
+        steady_state, simulate, record_settings, basin_plan, make_executor)
     try:
         with cheap_solver():
             yield
     finally:
-        (integrate_module.steady_state, simulate_cli.integrate, poincare_module.RecordSettings,
+        (integrate_module.steady_state, integrate_module.simulate, poincare_module.RecordSettings,
          basins_module.BasinPlan, executor_module.make_executor) = real
 
 

@@ -133,7 +133,11 @@ def test_simulate_generic_system(tmp_path, capsys):
     assert header == ["tau", "x1", "q1", "u1", "v1"]
     ds = read_netcdf(out / "timeseries.nc")
     nsp = int(ds.attrs["steps_per_period"])
-    assert col["tau"].size == 4 * nsp + 1
+    stride = int(ds.attrs["record_every"])
+    # the default grid: about 200 samples per period of the fastest time scale, not every
+    # step (Newmark takes 800 there)
+    assert stride > 1 and nsp / stride >= 200
+    assert col["tau"].size == 4 * nsp // stride + 1
     assert col["x1"][0] == 0.5 and col["v1"][0] == -0.2
     assert col["tau"][-1] == pytest.approx(4 * 2 * math.pi / 0.8)
     pheader, poi = read_csv(out / "poincare.csv")
@@ -166,7 +170,7 @@ def test_simulate_blow_up_is_exit_3_and_keeps_the_finished_periods(tmp_path, cap
     out = tmp_path / "boom"
     code, stdout, err = run(["simulate", "--config", cfg, "--omega", "1", "--periods", "100",
                              "--x0", "1", "--method", method, "--steps-per-period", "200",
-                             "--out", out], capsys)
+                             "--full-resolution", "--out", out], capsys)
     assert code == 3
     assert err.startswith("geardyn: numerical failure: ") and "blew up" in err
     tau = float(err.split("tau=")[1].split()[0])

@@ -20,7 +20,7 @@ from geardyn.harmonic import _kernels as kb
 from geardyn.harmonic import _kernels_np as kp
 from geardyn.harmonic import kernels
 from geardyn.harmonic.basis import HarmonicBasis
-from geardyn.harmonic.newton import solve_periodic
+from geardyn.continuation.start import solve_periodic
 from geardyn.harmonic.residual import HBProblem
 from geardyn.stability import floquet
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import geardyn as g
-from geardyn.analysis.bifurcation import (
+from geardyn.studies.bifurcation import (
     SweepPlan,
     decode_points,
     encode_points,

@@ -10,6 +10,10 @@ The public API (imported lazily, so that ``import geardyn`` and the CLI start fa
   :class:`ContinuationOptions`;
 - stability: :func:`floquet`, :func:`hill`;
 - time integration: :func:`simulate`, :func:`steady_state`, :class:`TimeResponse`;
+- studies (:mod:`geardyn.studies`: one call each, a result that writes itself): ``solve``,
+  ``frc``, ``simulation``, ``comparison``, ``bifurcation``, ``basins``; :func:`problem` builds
+  the resolved problem they take from a preset, a config file, a GearPair or a System;
+- outcomes: :class:`Status` (every result's ``status``, ``success``, ``message``);
 - errors: :class:`GeardynError`, :class:`ConfigError`, :class:`NumericalError`,
   :class:`ConvergenceError`, :class:`IntegrationError`.
 """
@@ -35,7 +39,7 @@ _EXPORTS = {
     "TrigTerm": "geardyn.model.system",
     "HarmonicBasis": "geardyn.harmonic.basis",
     "HBOptions": "geardyn.harmonic.newton",
-    "solve_periodic": "geardyn.harmonic.newton",
+    "solve_periodic": "geardyn.continuation.start",
     "PeriodicSolution": "geardyn.harmonic.solution",
     "frequency_response": "geardyn.continuation.frc",
     "parameter_response": "geardyn.continuation.frc",
@@ -46,12 +50,19 @@ _EXPORTS = {
     "simulate": "geardyn.integrate",
     "steady_state": "geardyn.integrate",
     "TimeResponse": "geardyn.integrate",
+    "Status": "geardyn.status",
+    "problem": "geardyn.io.config",
 }
 
-__all__ = sorted(_EXPORTS) + ["__version__"]
+#: submodules reachable as attributes (imported on first use)
+_SUBMODULES = ("studies", "plots")
+
+__all__ = sorted(_EXPORTS) + list(_SUBMODULES) + ["__version__"]
 
 
 def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"geardyn.{name}")
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'geardyn' has no attribute {name!r}")

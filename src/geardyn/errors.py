@@ -56,6 +56,15 @@ class IntegrationError(NumericalError):
         super().__init__(f"{message} at tau={self.time:.6g}{loc}")
 
 
+class ExecutorLost(GeardynError):
+    """The execution resources of a sweep failed: the Dask scheduler was lost (or a worker
+    pool died). The finished chunks are kept; a rerun resumes. The CLI exits with status 4."""
+
+    def __init__(self, message: str, *, address: str = "") -> None:
+        self.address = address
+        super().__init__(message)
+
+
 def require(condition: bool, name: str, rule: str, value: object) -> None:
     """Raise :class:`ConfigError` naming ``name``, ``rule`` and ``value`` unless ``condition``."""
     if not condition:

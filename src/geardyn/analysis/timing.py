@@ -96,9 +96,9 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
     """
     from threadpoolctl import threadpool_limits
 
+    from geardyn.continuation.start import solve_periodic
     from geardyn.harmonic import kernels
     from geardyn.harmonic.basis import HarmonicBasis
-    from geardyn.harmonic.newton import solve_periodic
     from geardyn.integrate import default_steps_per_period, simulate, steady_state
 
     def hb(N: int, initial: Any = None) -> Any:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 from typing import Any
 
 from geardyn.cli import common
@@ -15,9 +14,9 @@ from geardyn.cli.bifurcation import (
     classify_options,
     closing,
     executor,
-    interruption,
     numerical,
     record_settings,
+    stopped,
 )
 
 NAME = "basins"
@@ -92,7 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from geardyn.analysis.basins import BasinPlan, default_ranges
+    from geardyn.studies.basins import BasinPlan, default_ranges
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=not args.no_hb)
@@ -122,58 +121,30 @@ def run(args: argparse.Namespace) -> int:
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex: Any,
              out: Any) -> int:
-    import numpy as np
-
-    from geardyn import __version__
-    from geardyn.analysis.basins import basins_dataset, basins_figure, run_basins
-    from geardyn.io.store import command_line
+    from geardyn.studies.basins import run_basins
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 
     store = ChunkStore(out.path, out.fingerprint)
     total = len(plan.tasks())
     ticker = ManifestTicker(out, total)
-    t0 = time.perf_counter()
     with out.guard():
         out.update(executor=ex.describe(), chunks={"dir": "chunks", "done": 0, "total": total})
-        with interruption(out, store, total), numerical(f"basins at omega={omega:g}"), \
+        with numerical(f"basins at omega={omega:g}"), \
                 Progress(total, "basins", enabled=args.progress) as bar:
             result = run_basins(plan, executor=ex, store=store, progress=bar, on_chunk=ticker,
                                 hb=not args.no_hb, n_harmonics=problem.n_harmonics,
-                                hb_options=problem.hb_options())
-        out.write_csv("basins.csv", result.columns())
-        summary = {"omega": omega, **result.summary(), "omega_meaning": problem.omega_meaning()}
-        out.write_json("attractors.json", summary)
-        out.write_text("config.toml", problem.to_toml())
-        dof = plan.dof + 1
-        name = "rb1 theta1 / bc" if problem.is_gear_pair and dof == 1 else (
-            "rb2 theta2 / bc" if problem.is_gear_pair and dof == 2 else f"x{dof}")
-        s = plan.settings
-        title = (f"{'preset ' + problem.preset if problem.preset else problem.model}: basins "
-                 f"at omega = {omega:g} (W = {plan.W:.6g}); {s.transient} + {s.record} periods")
-        figure = {"x_label": f"x{dof}(0) = {name} at tau = 0 [dimensionless]"
-                  if problem.is_gear_pair else None,
-                  "v_label": f"x{dof}'(0) = d x{dof}/d tau at tau = 0 [dimensionless]",
-                  "title": title}
-        meta = {"omega": omega, "geardyn_version": __version__,
-                "command_line": command_line(args.argv), "hb": not args.no_hb,
-                "match_tol": plan.match_tol, "parameters": problem.parameters(),
-                "solver": problem.solver_settings(), "config_toml": problem.to_toml(),
-                "figure": figure}
-        out.write_netcdf("basins.nc", basins_dataset(result, attrs=meta))
-        out.write_figure("basins.png", basins_figure(result, **figure))
+                                hb_options=problem.hb_options(), problem=problem, omega=omega)
+        if not result.success:
+            return stopped(out, result)
+        result.write(out, attrs={"command_line": common.command_line(args),
+                                 "hb": not args.no_hb})
         out.complete(attractors=len(result.attractors), computed_chunks=ticker.computed,
-                     wall_time=time.perf_counter() - t0)
-    print(f"basins: omega = {omega:g} (W = {plan.W:.6g}), grid {len(plan.x_values)} x "
-          f"{len(plan.v_values)} over x{plan.dof + 1} in [{plan.x_values[0]:g}, "
-          f"{plan.x_values[-1]:g}], x{plan.dof + 1}' in [{plan.v_values[0]:g}, "
-          f"{plan.v_values[-1]:g}]; {ticker.computed} of {total} chunks computed")
-    for a in result.attractors:
-        print(f"  A{a.id}: {a.label}, {100 * a.cells / result.ids.size:.1f}% of the grid, "
-              f"lambda = {a.lyapunov:.4g}/tau, {a.impact}")
-    for m in result.hb:
-        print(f"  HB ({m.start}): period {m.period}, {'stable' if m.stable else 'unstable'}"
-              f" (|mu| = {m.max_multiplier:.4g}), x = {np.round(m.x, 6).tolist()}")
+                     wall_time=result.compute_s, timing=common.timing(result.compute_s))
+    lines = result.report()
+    print(lines[0] + f"; {ticker.computed} of {total} chunks computed")
+    for line in lines[1:]:
+        print(line)
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
 
@@ -187,8 +158,8 @@ def replot(directory) -> list:
 
     import numpy as np
 
-    from geardyn.analysis.basins import draw_basins
-    from geardyn.io.store import read_csv, write_figure
+    from geardyn.io.store import read_csv, saved_attr, write_figure
+    from geardyn.plots.basins import draw_basins
 
     d = Path(directory)
     summary = json.loads((d / "attractors.json").read_text(encoding="utf-8"))
@@ -200,7 +171,7 @@ def replot(directory) -> list:
     from geardyn.io.store import read_netcdf
 
     ds = read_netcdf(d / "basins.nc")
-    figure = common.saved_attr(d / "basins.nc", "figure")
+    figure = saved_attr(d / "basins.nc", "figure")
     dof = int(summary["dof"]) - 1
     fig = draw_basins(
         ids, ds["x0"].values, ds["v0"].values, x_eq=summary["x_equilibrium"][dof], dof=dof,

@@ -162,29 +162,21 @@ def closing(ex: Any):  # noqa: ANN201 - a context manager
     return guard()
 
 
-def interruption(out: Any, store: Any, total: int):  # noqa: ANN201 - a context manager
-    """Turn Ctrl-C / SIGTERM during a sweep into :class:`~geardyn.errors.Interrupted` saying
-    how many chunks are saved (every saved chunk is whole: a rerun resumes from them)."""
-    import contextlib
+def stopped(out: Any, result: Any) -> int:
+    """The exit of a sweep that did not finish (interrupted, or its cluster lost): record it
+    in ``run.json`` and print one line; the saved chunks are kept and a rerun resumes.
+    Exit status ``128 + signum`` for a signal, :data:`~geardyn.cli.main.EXIT_LOST` for a lost
+    cluster."""
     import signal
+    import sys
 
-    from geardyn.errors import Interrupted
+    from geardyn.cli.main import EXIT_LOST
 
-    @contextlib.contextmanager
-    def guard():
-        try:
-            yield
-        except KeyboardInterrupt as exc:
-            signum = int(getattr(exc, "signum", signal.SIGINT))
-            try:
-                saved = len(store.keys())
-            except OSError:
-                saved = "?"
-            raise Interrupted(f"interrupted ({signal.Signals(signum).name}): {saved} of "
-                              f"{total} chunks saved in {out.path / 'chunks'}; rerun the same "
-                              f"command to resume", signum=signum) from None
-
-    return guard()
+    out.update(status=result.status.value, error=result.message)
+    print(f"geardyn: error: {result.message}", file=sys.stderr)
+    if result.status.value == "interrupted":
+        return 128 + int(signal.Signals[result.signal or "SIGINT"])
+    return EXIT_LOST
 
 
 # -- the subcommand ------------------------------------------------------------------------------
@@ -225,43 +217,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     common.add_output_options(parser)
 
 
-def hb_overlay(problem: Any, plan: Any) -> dict[str, list]:
-    """The HB branch over the sweep's range: ``param, q, stable`` (q at tau = 0, the phase
-    of the Poincare section), by continuation in omega or in the swept parameter."""
-    import numpy as np
-
-    from geardyn.continuation.frc import default_options, frequency_response, parameter_response
-    from geardyn.errors import NumericalError
-
-    spec, values = plan.spec, plan.values
-    lo, hi = min(values), max(values)
-    if lo == hi:
-        raise common.UsageError("--hb: needs a range (--from differs from --to)")
-    basis, hbo = problem.basis(), problem.hb_options()
-    sys_lo, W_lo = spec.build(lo)
-    _, W_hi = spec.build(hi)
-    try:
-        if spec.name == "omega":  # W is proportional to omega
-            branch = frequency_response(sys_lo, W_lo, W_hi, basis, hb_options=hbo,
-                                        options=default_options(W_lo, W_hi,
-                                                                tol=max(hbo.tol, 1e-10)))
-            x = [lo + (p.lam - W_lo) * (hi - lo) / (W_hi - W_lo) for p in branch.points]
-        else:
-            if W_lo != W_hi:
-                raise common.UsageError(f"--hb: the range of {spec.name} changes the base "
-                                        f"frequency (torque fluctuation on/off); keep both ends "
-                                        f"on one side of 0")
-            branch = parameter_response(lambda v: spec.build(v)[0], spec.name, W_lo, lo, hi,
-                                        basis, hb_options=hbo,
-                                        options=default_options(lo, hi, tol=max(hbo.tol, 1e-10)))
-            x = [p.lam for p in branch.points]
-    except ArithmeticError as exc:
-        raise NumericalError(f"--hb: continuation failed: {type(exc).__name__}: {exc}") from exc
-    tau0 = np.zeros(1)
-    q = [float(p.solution.q(tau0, 0)[0]) for p in branch.points]
-    return {"param": x, "q": q, "stable": [int(bool(v)) for v in branch.stable()]}
-
-
 def _values(args: argparse.Namespace) -> tuple[float, ...]:
     import numpy as np
 
@@ -271,7 +226,7 @@ def _values(args: argparse.Namespace) -> tuple[float, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from geardyn.analysis.bifurcation import SweepPlan, parameter
+    from geardyn.studies.bifurcation import SweepPlan, parameter
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=False)
@@ -299,72 +254,30 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: Any) -> int:
-    from geardyn import __version__
-    from geardyn.analysis.bifurcation import bifurcation_dataset, bifurcation_figure, run_sweep
-    from geardyn.io.store import command_line
+    from geardyn.studies.bifurcation import run_sweep
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 
     store = ChunkStore(out.path, out.fingerprint)
     total = plan.n_chunks()
     ticker = ManifestTicker(out, total)
-    t0 = time.perf_counter()
     with out.guard():
         out.update(executor=ex.describe(), chunks={"dir": "chunks", "done": 0, "total": total})
-        with interruption(out, store, total), numerical(f"bifurcation in {plan.name}"), \
+        with numerical(f"bifurcation in {plan.name}"), \
                 Progress(total, f"bifurcation {plan.name}", enabled=args.progress) as bar:
-            result = run_sweep(plan, executor=ex, store=store, progress=bar, on_chunk=ticker)
-        out.write_csv("poincare.csv", result.poincare_columns())
-        out.write_csv("motion.csv", result.motion_columns())
-        out.write_json("regimes.json", result.regimes())
-        out.write_text("regimes.txt", result.summary())
-        out.write_text("config.toml", problem.to_toml())
-        gear = problem.gear
-        q_label = ("q = x1 - x2 at tau = k T (Poincare section) [dimensionless]"
-                   if gear is not None else
-                   "q = w . x of element 1 at tau = k T (Poincare section) [dimensionless]")
-        figure = {"x_label": plan.spec.label, "q_label": q_label,
-                  "dte_scale": gear.dte_scale if gear is not None else None,
-                  "title": _title(problem, plan)}
-        meta = {"geardyn_version": __version__, "command_line": command_line(args.argv),
-                "parameters": problem.parameters(), "solver": problem.solver_settings(),
-                "config_toml": problem.to_toml(), "figure": figure}
-        out.write_netcdf("bifurcation.nc", bifurcation_dataset(result, attrs=meta))
-        hb = None
-        if args.hb:
-            with numerical("--hb overlay"):
-                hb = hb_overlay(problem, plan)
-            out.write_csv("hb.csv", hb)
-        out.write_figure("bifurcation.png", bifurcation_figure(
-            result, q_label=q_label, dte_scale=figure["dte_scale"], title=figure["title"],
-            hb=hb))
-        counts = result.counts()
-        out.complete(points=len(result.points), counts=counts,
+            result = run_sweep(plan, executor=ex, store=store, progress=bar, on_chunk=ticker,
+                               problem=problem, hb=args.hb)
+        if not result.success:
+            return stopped(out, result)
+        result.write(out, attrs={"command_line": common.command_line(args)})
+        out.complete(points=len(result.points), counts=result.counts(),
                      computed_chunks=ticker.computed, resumed_chunks=total - ticker.computed,
-                     wall_time=time.perf_counter() - t0)
-    print(f"bifurcation: {plan.name} from {plan.values[0]:g} to {plan.values[-1]:g} "
-          f"({len(plan.values)} values, {plan.mode}, {plan.runs} run(s)): "
-          + ", ".join(f"{n} {m}" for m, n in counts.items())
-          + f"; {ticker.computed} of {total} chunks computed ({ex.describe()})")
-    print(result.summary().rstrip())
+                     wall_time=result.compute_s, timing=common.timing(result.compute_s))
+    lines = result.report()
+    print(lines[0] + f"; {ticker.computed} of {total} chunks computed ({ex.describe()})")
+    print(lines[1])
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")
     return 0
-
-
-def _title(problem: Any, plan: Any) -> str:
-    spec = plan.spec
-    fixed = "" if spec.name == "omega" else f" at omega = {spec.omega:g}"
-    head = (f"preset {problem.preset}" if problem.preset else
-            "gear pair" if problem.is_gear_pair else "system")
-    if problem.pair is not None:  # the fixed coefficients the seed varies
-        p = problem.pair
-        shown = ", ".join(f"{k} = {getattr(p, k):g}" for k in ("c0", "e0", "f0")
-                          if k != spec.name)
-        fixed += f" ({shown}, b/bc = {p.b / p.bc:g})"
-    s = plan.settings
-    return (f"{head}: Poincare section against {spec.name}{fixed}\n{plan.mode} sweep, "
-            f"{plan.runs} run(s) per value, {s.transient} transient + {s.record} recorded "
-            f"base periods")
 
 
 def replot(directory) -> list:
@@ -372,16 +285,16 @@ def replot(directory) -> list:
     settings saved in ``bifurcation.nc``: nothing re-integrated."""
     from pathlib import Path
 
-    from geardyn.analysis.bifurcation import draw_bifurcation
-    from geardyn.io.store import read_csv, write_figure
+    from geardyn.io.store import float_columns, read_csv, saved_attr, write_figure
+    from geardyn.plots.bifurcation import draw_bifurcation
 
     d = Path(directory)
-    points = common.float_columns(read_csv(d / "poincare.csv"), ["param", "q"])
+    points = float_columns(read_csv(d / "poincare.csv"), ["param", "q"])
     motions = read_csv(d / "motion.csv")["motion"]
-    figure = common.saved_attr(d / "bifurcation.nc", "figure")
+    figure = saved_attr(d / "bifurcation.nc", "figure")
     hb = None
     if (d / "hb.csv").is_file():
-        hb = common.float_columns(read_csv(d / "hb.csv"), ["param", "q", "stable"])
+        hb = float_columns(read_csv(d / "hb.csv"), ["param", "q", "stable"])
     fig = draw_bifurcation(points["param"], points["q"], motions, x_label=figure["x_label"],
                            q_label=figure["q_label"], dte_scale=figure["dte_scale"],
                            title=figure["title"], hb=hb)

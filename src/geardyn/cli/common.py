@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 from geardyn.errors import ConfigError
@@ -153,7 +153,90 @@ def open_output(args: argparse.Namespace, command: str,
                         parameters=parameters, force=args.force).prepare()
 
 
-# -- redrawing from a run folder (geardyn plot) ---------------------------------------------------
+# -- running a study ------------------------------------------------------------------------------
+
+#: ``time.perf_counter()`` when :func:`geardyn.cli.main.main` started (``timing.command_s``)
+COMMAND_START: list[float] = []
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The shell-quoted ``geardyn ...`` command line of this run (provenance)."""
+    import shlex
+
+    return shlex.join(["geardyn", *getattr(args, "argv", [])])
+
+
+def timing(compute_s: float | None = None) -> dict[str, Any]:
+    """``run.json``'s ``timing``: the wall time of the whole command so far
+    (``command_s``, from the start of :func:`geardyn.cli.main.main`) and of its
+    computation (``compute_s``), with the machine and the kernel policy they ran with."""
+    import os
+    import platform
+    import time
+
+    from geardyn.harmonic import kernels
+
+    out: dict[str, Any] = {"command_s": (time.perf_counter() - COMMAND_START[-1]
+                                         if COMMAND_START else None),
+                           "compute_s": compute_s}
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    out["machine"] = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+                      "platform": platform.platform()}
+    out["kernels"] = kernels.policy()
+    return out
+
+
+@contextlib.contextmanager
+def live_status(description: str) -> Iterator[Any]:
+    """A live status line on a terminal for the block (:class:`geardyn.sweeps.progress.
+    LiveStatus`); silent in pipes and tests."""
+    from geardyn.sweeps.progress import LiveStatus
+
+    with LiveStatus(description) as status:
+        yield status
+
+
+class _Bar:
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+
+    def to(self, done: int, total: int) -> None:  # noqa: ARG002
+        """Move the bar to ``done`` (a progress callback ``(done, total)``)."""
+        self.bar.advance(done - self.bar.done)
+
+
+@contextlib.contextmanager
+def progress_bar(total: int, description: str) -> Iterator[_Bar]:
+    """A progress bar on a terminal for the block (:class:`geardyn.sweeps.progress.
+    Progress`; silent in pipes and tests); its ``to(done, total)`` is a progress callback."""
+    from geardyn.sweeps.progress import Progress
+
+    with Progress(total, description) as bar:
+        yield _Bar(bar)
+
+
+def interrupted(out: Any, result: Any, **fields: Any) -> int:
+    """Record an interrupted run (its finished work already written), print the one line
+    and return the exit status ``128 + signum``."""
+    import signal
+    import sys
+
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the writing is done: stay quiet now
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(sig, signal.SIG_IGN)
+    name = result.signal or "SIGINT"
+    out.update(status="interrupted", signal=name, **fields)
+    print(f"geardyn: error: {result.message} in {out.path}; run the same command again to "
+          f"resume", file=sys.stderr)
+    return 128 + int(signal.Signals[name])
 
 
 @contextlib.contextmanager
@@ -169,58 +252,6 @@ def figure_worker() -> Iterator[Any]:
     finally:
         if figures is not None:
             figures.close()
-
-
-def start_figure(out: Any, figures: Any, name: str, builder: Callable[..., Any], *args: Any,
-                 **kwargs: Any) -> Callable[[], None]:
-    """Hand ``builder(*args, **kwargs)`` (the figure ``name`` of ``out``) to the figure
-    worker ``figures``, which draws it while the caller writes its other files; returns the
-    call that waits for it. Without a worker that call draws the figure here (the same
-    bytes either way)."""
-    if figures is None:
-        return lambda: out.write_figure(name, builder(*args, **kwargs))
-    figures.submit(out.reserve(name), builder, *args, **kwargs)
-    return figures.finish
-
-
-def write_figure(out: Any, figures: Any, name: str, builder: Callable[..., Any], *args: Any,
-                 **kwargs: Any) -> None:
-    """:func:`start_figure` and wait for it."""
-    start_figure(out, figures, name, builder, *args, **kwargs)()
-
-
-def saved_problem(directory: Any) -> Problem:
-    """The :class:`~geardyn.io.config.Problem` of a run folder: its ``config.toml`` with the
-    preset named in ``run.json`` (titles name it)."""
-    import dataclasses
-    import json
-    from pathlib import Path
-
-    from geardyn.io.config import resolve
-
-    d = Path(directory)
-    manifest = json.loads((d / "run.json").read_text(encoding="utf-8"))
-    preset = (manifest.get("parameters") or {}).get("preset")
-    return dataclasses.replace(resolve(config=str(d / "config.toml")), preset=preset)
-
-
-def float_columns(columns: Mapping[str, list[str]], names: Any = None) -> dict[str, Any]:
-    """Text columns of :func:`geardyn.io.store.read_csv` as float arrays (exact)."""
-    import numpy as np
-
-    return {k: np.array([float(c) for c in columns[k]], dtype=float)
-            for k in (columns if names is None else names)}
-
-
-def saved_attr(path: Any, name: str) -> Any:
-    """Attribute ``name`` of a saved netCDF dataset, JSON-decoded (figure settings etc.)."""
-    import json
-
-    import xarray as xr
-
-    with xr.open_dataset(path, engine="scipy") as ds:
-        value = ds.attrs[name]
-    return json.loads(value) if isinstance(value, str) else value
 
 
 # -- warnings for risky settings -----------------------------------------------------------------

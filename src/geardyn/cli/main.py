@@ -8,6 +8,8 @@ exit status with at most one line on stderr:
   contradictory options, invalid parameter): ``geardyn: error: ...``;
 * 3: numerical failure (:class:`~geardyn.errors.NumericalError`, e.g. no convergence):
   ``geardyn: numerical failure: ...`` with where and the residual; finished results are kept;
+* 4: a sweep lost its cluster (the Dask scheduler went away): ``geardyn: error: ...`` naming
+  the address and how many chunks are saved; rerunning the command resumes;
 * 130 / 143: interrupted by SIGINT (Ctrl-C) / SIGTERM: ``geardyn: error: interrupted ...``
   with what was kept; a sweep (bifurcation, basins) resumes when rerun;
 * 1: anything unexpected: ``geardyn: internal error: ...`` (``--debug`` shows the traceback).
@@ -38,8 +40,15 @@ import warnings
 from collections.abc import Sequence
 from types import ModuleType
 
+from geardyn import interrupts
 from geardyn.cli.common import UsageError, add_debug_option
-from geardyn.errors import ConfigError, Interrupted, NumericalError, interrupt_cause
+from geardyn.errors import (
+    ConfigError,
+    ExecutorLost,
+    Interrupted,
+    NumericalError,
+    interrupt_cause,
+)
 
 #: subcommand modules, in ``--help`` order; adding a subcommand = adding its module here
 COMMANDS: tuple[str, ...] = (
@@ -58,6 +67,8 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_NUMERICAL = 3
+#: a sweep lost its execution resources (the Dask scheduler): finished chunks are kept
+EXIT_LOST = 4
 EXIT_INTERRUPTED = 130
 
 DESCRIPTION = """\
@@ -117,6 +128,11 @@ def build_parser(only: str | None = None) -> ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``geardyn`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    import time
+
+    from geardyn.cli import common
+
+    common.COMMAND_START.append(time.perf_counter())
     args_list = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     debug = "--debug" in args_list  # known even when parsing fails
     with warnings.catch_warnings(), _signals_interrupt():
@@ -139,6 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(EXIT_USAGE, "error", str(exc), debug)
         except NumericalError as exc:
             return _fail(EXIT_NUMERICAL, "numerical failure", str(exc), debug)
+        except ExecutorLost as exc:
+            return _fail(EXIT_LOST, "error", str(exc), debug)
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (Interrupted): 128 + signum
             signum = int(getattr(exc, "signum", signal.SIGINT))
             message = str(exc) or "interrupted"
@@ -177,7 +195,9 @@ def _signals_interrupt():
         if fired:
             return
         fired.append(signum)
-        raise Interrupted(f"interrupted ({signal.Signals(signum).name})", signum=signum)
+        exc = Interrupted(f"interrupted ({signal.Signals(signum).name})", signum=signum)
+        if not interrupts.hold(exc):  # inside a critical section it is raised at its end
+            raise exc
 
     previous = {}
     try:

@@ -12,98 +12,20 @@ a secant search on the arclength (:mod:`geardyn.continuation.events`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from geardyn.errors import ConvergenceError, require
+from geardyn.continuation import events
+from geardyn.continuation.types import BranchPoint, ContinuationOptions, SpecialPoint
+from geardyn.errors import ConvergenceError
 from geardyn.harmonic import kernels
 from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.status import Status
 
 #: a preconditioned (GMRES) structured solve needing more Krylov iterations than this moves
 #: the reference factorisation to the current step's start point (a refresh costs about as
 #: much as 20-30 iterations with hundreds of harmonics)
 REFRESH_ITERATIONS = 8
-
-
-@dataclass(frozen=True)
-class ContinuationOptions:
-    """Options of the continuation driver (validated when built).
-
-    ``lam_min``/``lam_max``: range of the continuation parameter (the run stops at the
-    bounds, with a point exactly on the bound). ``ds``, ``ds_min``, ``ds_max``: arclength
-    steps in the weighted norm ``|dA|^2 / n_dof + dlam^2``. ``direction``: initial sense of
-    ``lam`` (+1 or -1). ``max_points``: bound on the number of points. ``tol``: corrector
-    tolerance (relative residual). ``target_iterations``: the step grows when the corrector
-    needs fewer, shrinks when it needs more. ``max_angle``: largest angle (rad) between
-    successive tangents before the step is refused and halved.
-    """
-
-    lam_min: float
-    lam_max: float
-    ds: float = 0.02
-    ds_min: float = 1e-7
-    ds_max: float = 0.1
-    direction: int = 1
-    max_points: int = 1000
-    tol: float = 1e-9
-    max_corrector: int = 15
-    target_iterations: int = 4
-    max_angle: float = 0.3
-    locate_events: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("lam_min", "lam_max", "ds", "ds_min", "ds_max", "tol", "max_angle"):
-            require(np.isfinite(getattr(self, name)), name, "finite", getattr(self, name))
-        require(self.lam_min < self.lam_max, "lam_max", f"> lam_min = {self.lam_min}",
-                self.lam_max)
-        require(0 < self.ds_min <= self.ds <= self.ds_max, "ds",
-                "within [ds_min, ds_max] and ds_min > 0", (self.ds_min, self.ds, self.ds_max))
-        require(self.direction in (-1, 1), "direction", "+1 or -1", self.direction)
-        require(self.max_points >= 1, "max_points", ">= 1", self.max_points)
-        require(self.max_corrector >= 2, "max_corrector", ">= 2", self.max_corrector)
-
-
-@dataclass(frozen=True)
-class BranchPoint:
-    """One converged point of a branch."""
-
-    index: int
-    lam: float
-    A: np.ndarray
-    tangent: np.ndarray
-    iterations: int
-    ds: float
-    solution: PeriodicSolution
-    stability: object | None = None  # FloquetResult when a stability function is given
-
-
-@dataclass
-class SpecialPoint:
-    """A fold, period-doubling, Neimark-Sacker, stability change or grazing point.
-
-    ``located`` is True when a secant search converged onto it; otherwise it is only
-    bracketed between points ``index - 1`` and ``index`` and ``lam`` is interpolated.
-    """
-
-    kind: str
-    lam: float
-    omega: float
-    located: bool
-    index: int
-    amplitude: float
-    multipliers: list = field(default_factory=list)
-    detail: str = ""
-    solution: PeriodicSolution | None = field(default=None, repr=False, compare=False)
-    #: continuation parameter of ``solution`` (the branch point it was taken from; ``lam`` is
-    #: interpolated when the point is only bracketed)
-    source_lam: float | None = field(default=None, repr=False, compare=False)
-
-    def as_dict(self) -> dict:
-        mult = [[float(np.real(m)), float(np.imag(m))] for m in self.multipliers]
-        return {"kind": self.kind, "lam": self.lam, "omega": self.omega,
-                "located": self.located, "index": self.index, "amplitude": self.amplitude,
-                "multipliers": mult, "detail": self.detail}
 
 
 class Continuation:
@@ -127,6 +49,8 @@ class Continuation:
         self.points: list[BranchPoint] = []
         self.special_points: list[SpecialPoint] = []
         self.stop_reason = "not started"
+        #: why the branch ended (:mod:`geardyn.status`); ``stop_reason`` says it in words
+        self.status = Status.SUCCESS
         self.last_residual = float("nan")
         self._kernels = None  # the module of the dense bordered solves, set on first use
         #: arclength of the next step (set before every point is yielded: with the points and
@@ -311,8 +235,6 @@ class Continuation:
         return self._make_point(y, t, it, 0.0, res)
 
     def __iter__(self) -> Iterator[BranchPoint]:
-        from geardyn.continuation import events
-
         opt = self.options
         if self._restored is None:
             p = self.start()
@@ -323,13 +245,16 @@ class Continuation:
         else:
             if self._restored:
                 self.stop_reason = self._restored
+                self.status = status_of(self._restored)
                 return
             p = self.points[-1]
             self.stop_reason = "running"
         ds = self.next_ds
         while True:
             if len(self.points) >= opt.max_points:
-                self.stop_reason = f"max_points ({opt.max_points}) reached"
+                self.stop_reason = (f"max_points ({opt.max_points}) reached at lam = "
+                                    f"{p.lam:.8g}; raise max_points (--max-points) to go on")
+                self.status = Status.MAX_POINTS
                 return
             q, it = self.step_from(p, ds)
             if q is not None and self._dot(q.tangent, p.tangent) < np.cos(opt.max_angle):
@@ -339,7 +264,10 @@ class Continuation:
                 if ds < opt.ds_min:
                     self.stop_reason = (
                         f"step size fell below ds_min={opt.ds_min:g} at lam={p.lam:.8g} "
-                        f"(corrector failed {it} iterations in)")
+                        f"(corrector failed {it} iterations in, residual "
+                        f"{self.last_residual:.2e}); try more harmonics, the other dead-zone "
+                        f"method, or a smaller ds_min")
+                    self.status = Status.STEP_TOO_SMALL
                     return
                 continue
             if not opt.lam_min <= q.lam <= opt.lam_max:
@@ -382,6 +310,18 @@ class Continuation:
         for _ in self:
             pass
         return self.points
+
+
+def status_of(stop_reason: str) -> Status:
+    """The :class:`~geardyn.status.Status` of a branch that stopped for ``stop_reason`` (the
+    driver's words, as a journal keeps them)."""
+    if stop_reason.startswith("max_points"):
+        return Status.MAX_POINTS
+    if stop_reason.startswith("step size fell below"):
+        return Status.STEP_TOO_SMALL
+    if stop_reason.startswith("interrupted"):
+        return Status.INTERRUPTED
+    return Status.SUCCESS
 
 
 def _solve(Z: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from geardyn.continuation.driver import BranchPoint, Continuation, SpecialPoint
+from geardyn.continuation.types import BranchPoint, SpecialPoint
 
 
 def _memo(name: str, fn: Callable[[BranchPoint], float]) -> Callable[[BranchPoint], float]:
@@ -80,7 +80,7 @@ def _grazing_tests(p: BranchPoint) -> dict[str, float]:
     return out
 
 
-def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
+def locate(cont, p: BranchPoint, q: BranchPoint,
            test: Callable[[BranchPoint], float], max_iter: int = 20
            ) -> tuple[BranchPoint | None, bool]:
     """Root of ``test`` on the arclength ``s in (0, q.ds)`` from ``p`` (Dekker's scheme).
@@ -131,7 +131,7 @@ def locate(cont: Continuation, p: BranchPoint, q: BranchPoint,
     return best, bool(best is not None and abs(test(best)) <= 1e3 * ftol)
 
 
-def _record(cont: Continuation, kind: str, p: BranchPoint, q: BranchPoint,
+def _record(cont, kind: str, p: BranchPoint, q: BranchPoint,
             test: Callable[[BranchPoint], float], detail: str = "") -> SpecialPoint:
     r, ok = locate(cont, p, q, test) if cont.options.locate_events else (None, False)
     if r is None:
@@ -148,7 +148,7 @@ def _record(cont: Continuation, kind: str, p: BranchPoint, q: BranchPoint,
                         detail=detail, solution=src.solution, source_lam=float(src.lam))
 
 
-def detect(cont: Continuation, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:
+def detect(cont, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:
     """All special points between ``p`` and ``q``, located where possible."""
     found: list[SpecialPoint] = []
     if _fold_test(p) * _fold_test(q) < 0:

@@ -15,9 +15,11 @@ from geardyn.continuation.driver import (
     SpecialPoint,
 )
 from geardyn.continuation.problem import FrequencyProblem, ParameterProblem
+from geardyn.continuation.start import solve_periodic
 from geardyn.harmonic.basis import HarmonicBasis
-from geardyn.harmonic.newton import HBOptions, solve_periodic
+from geardyn.harmonic.newton import HBOptions
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
 
 
 def default_stability():
@@ -28,14 +30,20 @@ def default_stability():
 
 
 @dataclass(frozen=True)
-class Branch:
-    """A finished (or stopped) branch: its points, special points and why it stopped."""
+class Branch(Outcome):
+    """A finished (or stopped) branch: its points, special points and why it stopped
+    (``status``: :mod:`geardyn.status`; ``message`` is ``stop_reason``)."""
 
     points: tuple[BranchPoint, ...]
     special_points: tuple[SpecialPoint, ...]
     stop_reason: str
     parameter: str = "omega"
     meta: dict = field(default_factory=dict, compare=False)
+    status: Status = Status.SUCCESS
+
+    @property
+    def message(self) -> str:
+        return self.stop_reason
 
     @property
     def lam(self) -> np.ndarray:
@@ -107,7 +115,8 @@ def trace(
             on_state(cont, p)
         if on_point is not None:
             on_point(p)
-    return Branch(tuple(cont.points), tuple(cont.special_points), cont.stop_reason, parameter)
+    return Branch(tuple(cont.points), tuple(cont.special_points), cont.stop_reason, parameter,
+                  status=cont.status)
 
 
 def default_options(lam_from: float, lam_to: float, **overrides) -> ContinuationOptions:

@@ -18,6 +18,7 @@ from geardyn.errors import NumericalError
 from geardyn.harmonic.basis import HarmonicBasis
 from geardyn.harmonic.newton import HBOptions, resize_coefficients
 from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.status import Status
 
 
 def odd_fraction(sol: PeriodicSolution) -> float:
@@ -120,4 +121,5 @@ def _follow(cont: Continuation, direction: int, meta: dict, on_state) -> Branch:
             if reason is not None:
                 break
     return Branch(tuple(cont.points), tuple(cont.special_points),
-                  reason or cont.stop_reason, "omega", meta={**meta, "direction": direction})
+                  reason or cont.stop_reason, "omega", meta={**meta, "direction": direction},
+                  status=Status.SUCCESS if reason else cont.status)

@@ -15,6 +15,21 @@ import numpy as np
 
 from geardyn.errors import require
 
+#: default harmonics per harmonic of the fastest excitation (:func:`default_harmonics`)
+HARMONICS_PER_EXCITATION = 15
+
+
+def default_harmonics(system, subharmonic: int = 1) -> int:
+    """The default harmonic count, for the library and the command line alike.
+
+    ``15`` harmonics per harmonic of the fastest excitation: the mesh of a gear pair
+    (``system.meta["mesh_harmonic"]``: harmonic ``lcm(z1, z2)`` of ``W`` with torque
+    fluctuation, ``1`` without) or the highest forcing, offset or stiffness harmonic of a
+    generic system; times ``subharmonic`` (the basis frequency is ``W / subharmonic``).
+    """
+    top = max(1, int(system.max_harmonic()), int(system.meta.get("mesh_harmonic") or 0))
+    return HARMONICS_PER_EXCITATION * top * int(subharmonic)
+
 
 @dataclass(frozen=True)
 class HarmonicBasis:

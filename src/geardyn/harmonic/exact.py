@@ -23,6 +23,13 @@ from geardyn.harmonic.basis import to_complex, two_sided
 TWO_PI = 2.0 * np.pi
 
 
+def root_grid(degree: int) -> int:
+    """Samples per period of the grid that brackets the switching instants of a signal of
+    the given trigonometric ``degree``: the power of two >= max(256, 16 degree), several
+    points per zero of the highest harmonic (the one rule every caller uses)."""
+    return int(2 ** int(np.ceil(np.log2(max(256, 16 * int(degree))))))
+
+
 @dataclass(frozen=True)
 class ContactSegments:
     """Contact state of one element over one basis period.

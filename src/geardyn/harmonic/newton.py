@@ -8,15 +8,18 @@ Jacobian and takes the step, halved while the residual norm does not decrease
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from geardyn.errors import ConvergenceError, require
-from geardyn.harmonic.basis import HarmonicBasis
+from geardyn.harmonic.basis import HarmonicBasis, default_harmonics
 from geardyn.harmonic.residual import METHODS, HBProblem
 from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.model.contact import contact_states
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
 
 
 @dataclass(frozen=True)
@@ -27,7 +30,9 @@ class HBOptions:
     force coefficient). ``max_iterations``: Newton iterations. ``method``: ``exact`` or
     ``aft``. ``aft_samples``: samples per period for AFT (default from the harmonics).
     ``homotopy``: when Newton from the static state fails, grow the excitation from zero by
-    arclength continuation (its iterations are added to ``iterations``).
+    arclength continuation (its iterations are added to ``iterations``); the homotopy is a
+    continuation, so it is applied by :func:`geardyn.continuation.start.solve_periodic` (the
+    public ``geardyn.solve_periodic``), not by this module's Newton solver.
     """
 
     tol: float = 1e-10
@@ -46,13 +51,33 @@ class HBOptions:
 
 
 @dataclass(frozen=True)
-class NewtonResult:
+class NewtonResult(Outcome):
+    """Outcome of :func:`newton`: the last iterate and why it stopped (:mod:`geardyn.status`)."""
+
     A: np.ndarray
     converged: bool
     iterations: int
     residual: float  # relative max-norm
     history: tuple[float, ...]
     message: str
+    status: Status = Status.SUCCESS
+
+
+#: what to try when the harmonic-balance Newton fails, by the way it failed
+HINTS = {
+    Status.MAX_ITERATIONS: "raise solver.max_iterations or start closer (a continuation, or "
+                           "a shooting orbit as initial guess)",
+    Status.STAGNATED: "more harmonics (--harmonics), the other dead-zone method (--method), or "
+                      "a better start (continuation from a converged point)",
+    Status.SINGULAR: "a nearby frequency (this may be a bifurcation point) or more harmonics",
+    Status.NONFINITE: "check the parameters (overflowing coefficients) or lower the frequency",
+}
+
+
+def _result(A, converged, it, norm, history, status: Status, text: str) -> NewtonResult:
+    message = text if converged else f"{text}; try {HINTS.get(status, 'a better start')}"
+    return NewtonResult(A, converged, it, norm, tuple(history), message,
+                        Status.SUCCESS if converged else status)
 
 
 def newton(
@@ -69,7 +94,8 @@ def newton(
     norm = _rel(R, scale_fun(A))
     history = [norm]
     if not np.isfinite(norm):
-        return NewtonResult(A, False, 0, norm, tuple(history), "non-finite residual at start")
+        return _result(A, False, 0, norm, history, Status.NONFINITE,
+                       "non-finite residual at start")
     it = 0
     stall = 0
     while norm > tol and it < max_iterations:
@@ -78,10 +104,11 @@ def newton(
             dA = J.solve(-R) if hasattr(J, "solve") else np.linalg.solve(J, -R)
         except np.linalg.LinAlgError:
             if hasattr(J, "solve"):
-                return NewtonResult(A, False, it, norm, tuple(history), "singular Jacobian")
+                return _result(A, False, it, norm, history, Status.SINGULAR,
+                               "singular Jacobian")
             dA = np.linalg.lstsq(J, -R, rcond=None)[0]
         if not np.all(np.isfinite(dA)):
-            return NewtonResult(A, False, it, norm, tuple(history), "singular Jacobian")
+            return _result(A, False, it, norm, history, Status.SINGULAR, "singular Jacobian")
         lam = 1.0
         for _ in range(max_halvings):
             At = A + lam * dA
@@ -91,17 +118,17 @@ def newton(
                 break
             lam *= 0.5
         else:
-            return NewtonResult(A, False, it, norm, tuple(history),
-                                "line search failed (no decrease along the Newton step)")
+            return _result(A, False, it, norm, history, Status.STAGNATED,
+                           "line search failed (no decrease along the Newton step)")
         A, R, J = At, Rt, Jt
         stall = stall + 1 if nt > 0.9 * norm else 0
         norm = nt
         history.append(norm)
         if stall >= 8:
-            return NewtonResult(A, False, it, norm, tuple(history), "stagnated")
+            return _result(A, False, it, norm, history, Status.STAGNATED, "stagnated")
     ok = norm <= tol
-    return NewtonResult(A, ok, it, norm, tuple(history),
-                        "converged" if ok else "maximum number of iterations reached")
+    return _result(A, ok, it, norm, history, Status.MAX_ITERATIONS,
+                   "converged" if ok else "maximum number of iterations reached")
 
 
 def _rel(R: np.ndarray, scale: float) -> float:
@@ -110,9 +137,10 @@ def _rel(R: np.ndarray, scale: float) -> float:
 
 def default_basis(system: System, n_harmonics: int | None = None, subharmonic: int = 1
                   ) -> HarmonicBasis:
-    """Basis with ``n_harmonics`` (default: 10 times the highest forcing harmonic, >= 10)."""
+    """Basis with ``n_harmonics`` (default :func:`~geardyn.harmonic.basis.default_harmonics`,
+    the rule the command line uses too)."""
     if n_harmonics is None:
-        n_harmonics = max(10, 10 * system.max_harmonic()) * subharmonic
+        n_harmonics = default_harmonics(system, subharmonic)
     return HarmonicBasis(n_harmonics, subharmonic)
 
 
@@ -150,11 +178,9 @@ def _contact_state_guesses(system: System, force0: np.ndarray) -> list[np.ndarra
     is then linear. Consistent combinations come first; the piecewise-linear Newton that
     follows polishes them (offset and stiffness harmonics couple into the mean).
     """
-    import itertools
-
     elements = system.backlash
     consistent, others = [], []
-    for states in itertools.islice(itertools.product((1, -1, 0), repeat=len(elements)), 81):
+    for states in contact_states(len(elements), limit=81):
         K = np.array(system.stiffness)
         rhs = np.array(force0, dtype=float)
         for st, e in zip(states, elements, strict=True):
@@ -183,13 +209,18 @@ def solve_periodic(
     initial: np.ndarray | PeriodicSolution | None = None,
     *,
     raise_on_failure: bool = True,
+    fallback: Callable[..., NewtonResult | None] | None = None,
 ) -> PeriodicSolution:
     """Periodic steady state of ``system`` at base frequency ``W = omega`` by IHBM.
 
     ``basis`` is a :class:`HarmonicBasis` or a harmonic count. ``initial`` is a coefficient
-    array ``(n_dof, 2N+1)`` (or a previous solution, re-sized to this basis); by default the
-    static equilibrium. Raises :class:`ConvergenceError` with the residual if Newton fails,
-    unless ``raise_on_failure=False``, in which case ``converged=False`` is returned.
+    array ``(n_dof, 2N+1)`` (or a previous solution, or anything with ``fourier(N)`` such as a
+    shooting orbit, re-sized to this basis); by default the static equilibrium. ``fallback``
+    ``(system, basis, omega, A0, options)`` is tried when Newton from the static state fails
+    (:func:`geardyn.continuation.start.solve_periodic` passes the excitation homotopy).
+    Raises :class:`ConvergenceError` with the residual if Newton fails, unless
+    ``raise_on_failure=False``, in which case the solution has ``converged=False``, its
+    ``status`` and a ``message`` that says what to try.
     """
     require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
     options = options or HBOptions()
@@ -208,8 +239,8 @@ def solve_periodic(
     else:
         A0 = resize_coefficients(initial, system.n_dof, basis).ravel()
     res = _newton_on(problem, omega, A0, options)
-    if not res.converged and initial is None and options.homotopy:
-        res = _excitation_homotopy(system, basis, omega, A0, options) or res
+    if not res.converged and initial is None and fallback is not None:
+        res = fallback(system, basis, omega, A0, options) or res
     sol = PeriodicSolution(
         system=system,
         omega=float(omega),
@@ -220,7 +251,8 @@ def solve_periodic(
         residual=res.residual,
         method=options.method,
         history=res.history,
-        meta={"message": res.message, "aft_samples": problem.aft_samples},
+        meta={"message": res.message, "status": res.status.value,
+              "aft_samples": problem.aft_samples},
     )
     if not res.converged and raise_on_failure:
         raise ConvergenceError(
@@ -253,39 +285,13 @@ def _newton_on(problem: HBProblem, omega: float, A0: np.ndarray, options: HBOpti
                   options.max_iterations, options.max_halvings)
 
 
-def _excitation_homotopy(
-    system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray, options: HBOptions,
-) -> NewtonResult | None:
-    """Grow the excitation from 0 (static state) to 1 by pseudo-arclength continuation.
-
-    The fallback when Newton from the static state fails (strong contact loss, grazing):
-    natural-parameter steps would stall at the folds that grazing creates, arclength steps
-    go round them. Returns ``None`` if the path does not reach the full excitation.
-    """
-    from geardyn.continuation.driver import Continuation, ContinuationOptions
-    from geardyn.continuation.problem import ParameterProblem
-
-    problem = ParameterProblem(system.scaled_excitation, omega, basis, options.method,
-                               options.aft_samples)
-    copt = ContinuationOptions(lam_min=-0.5, lam_max=1.0, ds=0.05, ds_max=0.2, ds_min=1e-6,
-                               max_points=400, tol=options.tol, locate_events=False)
-    cont = Continuation(problem, A0, 0.0, copt, stability=None, n_dof=system.n_dof)
-    try:
-        points = cont.run()
-    except ConvergenceError:
-        return None
-    last = points[-1]
-    if last.lam != 1.0:
-        return None
-    return NewtonResult(last.A, True, sum(p.iterations for p in points), last.solution.residual,
-                        (last.solution.residual,),
-                        f"converged (excitation homotopy, {len(points)} steps)")
-
-
 def resize_coefficients(
     initial: np.ndarray | PeriodicSolution, n_dof: int, basis: HarmonicBasis
 ) -> np.ndarray:
     """Coefficients re-sized (truncated or zero-padded) to ``basis``; subharmonic-aware."""
+    if not isinstance(initial, PeriodicSolution | np.ndarray) and hasattr(initial, "fourier"):
+        # e.g. a shooting orbit of period subharmonic x T: its exact Fourier coefficients
+        initial = initial.fourier(basis.n_harmonics)
     if isinstance(initial, PeriodicSolution):
         src = np.asarray(initial.coefficients)
         ratio = basis.subharmonic // initial.basis.subharmonic

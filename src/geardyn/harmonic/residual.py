@@ -100,7 +100,7 @@ class HBProblem:
             )
         # grid that brackets the switching instants: several points per zero of the
         # highest harmonic present in u
-        self.root_grid = int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
+        self.root_grid = exact.root_grid(degree)
         sysm = self.system
         n = sysm.n_dof
         # writable copies: the compiled kernels are specialised on writable arrays

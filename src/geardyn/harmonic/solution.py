@@ -7,8 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples, to_complex
-from geardyn.harmonic.exact import ContactSegments, contact_segments
+from geardyn.harmonic.exact import ContactSegments, contact_segments, root_grid
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
 
 #: impact regimes of an element over a period (MODEL.md)
 REGIMES = ("no_impact", "single_sided", "double_sided", "no_contact")
@@ -50,7 +51,7 @@ def classify_impact(u_min: float, u_max: float, half_gap: float) -> tuple[str, s
 
 
 @dataclass(frozen=True)
-class PeriodicSolution:
+class PeriodicSolution(Outcome):
     """A periodic steady state ``x(tau)`` found by harmonic balance.
 
     ``coefficients[i]`` are DOF ``i``'s real Fourier coefficients in the seed's order
@@ -74,6 +75,20 @@ class PeriodicSolution:
         # memo of derived quantities (extremes, contact segments, impact): the solution is
         # immutable, so each is computed once
         object.__setattr__(self, "_memo", {})
+
+    # -- outcome (geardyn.status) -------------------------------------------------------------
+    @property
+    def status(self) -> Status:
+        """:class:`~geardyn.status.Status` of the solve that produced this solution."""
+        if "status" in self.meta:
+            return Status(self.meta["status"])
+        return Status.SUCCESS if self.converged else Status.FAILED
+
+    @property
+    def message(self) -> str:
+        """What the solver says about the solution (and what to try when it failed)."""
+        return str(self.meta.get("message") or ("converged" if self.converged
+                                                 else "did not converge"))
 
     # -- time domain ------------------------------------------------------------------------
     @property
@@ -165,7 +180,7 @@ class PeriodicSolution:
         if seg is None:
             e = self.system.backlash[index]
             uc = to_complex(self.element_u_coefficients(index))
-            seg = self._memo[key] = contact_segments(uc, e.half_gap, _root_grid(uc.size - 1))
+            seg = self._memo[key] = contact_segments(uc, e.half_gap, root_grid(uc.size - 1))
         return seg
 
     def amplitude(self, index: int = 0) -> float:
@@ -207,11 +222,6 @@ class PeriodicSolution:
             "method": self.method,
             "impact": impacts,
         }
-
-
-def _root_grid(degree: int) -> int:
-    """Bracketing grid of the switching instants (the rule :class:`HBProblem` uses)."""
-    return int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
 
 
 def _extremes(real: np.ndarray) -> tuple[float, float]:

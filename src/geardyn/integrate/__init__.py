@@ -82,19 +82,52 @@ def _run(system: System, omega: float, method: str, n_periods: int, x0: np.ndarr
     return run_reference(system, omega, n_periods, x0, v0, plan, nsp, options, period_offset)
 
 
-def _response(system: System, omega: float, method: str, raw: RawRun, first_period: int,
-              n_periods: int, options: dict, wall: float) -> TimeResponse:
-    ex = Excitation.from_system(system, omega)
-    T = 2.0 * np.pi / omega
-    q = ex.coord @ raw.x
-    u = q - ex.offset(raw.tau).reshape(q.shape)
-    sl = slice(first_period, first_period + n_periods + 1)
-    return TimeResponse(
-        system=system, omega=float(omega), method=method, tau=raw.tau, x=raw.x, v=raw.v,
-        q=q, u=u, poincare_tau=T * np.arange(first_period, first_period + n_periods + 1),
-        poincare_x=raw.x_poincare[:, sl], poincare_v=raw.v_poincare[:, sl], steps=raw.steps,
-        wall_time=wall, options=options, stats=dict(raw.stats),
-    )
+#: Newmark steps per integration chunk: a blow-up keeps the chunks before it, and a long
+#: run reports progress per chunk (about 0.05-0.25 s each)
+CHUNK_STEPS = 1 << 22
+#: recorded samples per period of the fastest time scale by default (a resolution fit for
+#: plotting: the Newmark default steps 800 per such period, so about every 4th step)
+RECORD_PER_FASTEST_PERIOD = 200
+
+
+def default_record_every(system: System, omega: float, steps_per_period: int) -> int:
+    """Stride of the default recording grid: about :data:`RECORD_PER_FASTEST_PERIOD` samples
+    per period of the fastest time scale (``max(1, H, w_max / W)`` per base period), on the
+    integration grid of ``steps_per_period`` steps per base period. The same grid serves
+    every integrator (Newmark records its steps, the reference and exact integrators the
+    instants)."""
+    import math
+
+    from geardyn.integrate.newmark import highest_natural_frequency
+
+    fastest = max(1.0, float(system.max_harmonic()), highest_natural_frequency(system) / omega)
+    target = int(math.ceil(RECORD_PER_FASTEST_PERIOD * fastest))
+    return max(1, int(steps_per_period) // target)
+
+
+def _plan(first: int, total: int, nsp: int, record: str, stride: int, periods: int
+          ) -> RecordPlan:
+    """The global recording plan (step indices from ``tau = 0``)."""
+    if record == "all":
+        return RecordPlan(first * nsp, stride, (periods * nsp) // stride + 1)
+    if record == "last":
+        return RecordPlan((total - 1) * nsp, stride, nsp // stride + 1)
+    return RecordPlan(first * nsp, 1, 0)
+
+
+def _chunk_plan(plan: RecordPlan, done: int, lo: int, hi: int) -> RecordPlan:
+    """The part of ``plan`` (``done`` samples already taken) inside steps ``[lo, hi]``,
+    relative to ``lo``."""
+    g = plan.start + done * plan.stride
+    if done >= plan.count or g > hi:
+        return RecordPlan(0, 1, 0)
+    start = max(g, lo)
+    k = (start - plan.start + plan.stride - 1) // plan.stride  # first sample index >= start
+    start = plan.start + k * plan.stride
+    if start > hi:
+        return RecordPlan(0, 1, 0)
+    return RecordPlan(start - lo, plan.stride, min(plan.count - k, (hi - start) // plan.stride
+                                                   + 1))
 
 
 def simulate(
@@ -110,6 +143,8 @@ def simulate(
     record_every: int = 1,
     transient_periods: int = 0,
     options: NewmarkOptions | ReferenceOptions | None = None,
+    raise_on_failure: bool = True,
+    progress=None,
 ) -> TimeResponse:
     """Integrate ``transient_periods + periods`` base periods of ``system`` at ``W = omega``.
 
@@ -118,15 +153,26 @@ def simulate(
     The first ``transient_periods`` are integrated and discarded; of the remaining
     ``periods``, ``record`` keeps ``all`` states, only the ``poincare`` samples (one per
     period, at ``tau = k T``), or the ``last`` period; ``record_every`` thins the stored
-    steps. The Poincare samples of the recorded periods are always kept. ``all`` stores
+    steps (:func:`default_record_every` gives a grid fit for plotting). The Poincare
+    samples of the recorded periods are always kept. ``all`` stores
     ``periods * N / record_every + 1`` states (``N`` steps per period, ~20 000 for the seed
     pair with torque fluctuation): use ``poincare``, ``last`` or ``record_every`` for long runs.
 
     ``steps_per_period`` is Newmark's step count per base period (default
     :func:`default_steps_per_period`) and, for ``method="reference"``, the recording grid.
     ``options``: :class:`NewmarkOptions` or :class:`ReferenceOptions` to match ``method``.
-    Raises :class:`~geardyn.errors.IntegrationError` on blow-up or non-finite values.
+
+    The run goes in chunks of about :data:`CHUNK_STEPS` steps (``progress(done, total)`` is
+    called after each, in base periods). A blow-up (``|x|`` beyond the bound, or non-finite
+    values) raises :class:`~geardyn.errors.IntegrationError`; with
+    ``raise_on_failure=False`` it returns what finished instead: every base period before
+    the failure, ``status`` ``blowup`` and a ``message`` that says where and what to try.
     """
+    from dataclasses import replace
+
+    from geardyn.errors import IntegrationError
+    from geardyn.status import Status
+
     _check_common(system, omega, method, options)
     for name, val, lo in (("periods", periods, 1), ("transient_periods", transient_periods, 0),
                           ("record_every", record_every, 1)):
@@ -135,24 +181,79 @@ def simulate(
     require(record in RECORDS, "record", f"one of {', '.join(RECORDS)}", record)
     nsp = _steps(system, omega, steps_per_period, options)
     x, v = _initial(system, omega, x0, v0)
-    total = int(transient_periods) + int(periods)
-    start = int(transient_periods) * nsp
-    if record == "all":
-        plan = RecordPlan(start, int(record_every), (int(periods) * nsp) // record_every + 1)
-    elif record == "last":
-        plan = RecordPlan((total - 1) * nsp, int(record_every), nsp // record_every + 1)
-    else:
-        plan = RecordPlan(start, 1, 0)
+    first, total = int(transient_periods), int(transient_periods) + int(periods)
+    plan = _plan(first, total, nsp, record, int(record_every), int(periods))
+    prepared = None
+    if method == "newmark":
+        options = replace(options or NewmarkOptions(), steps_per_period=nsp)
+        prepared = prepare(system, omega, options)
+    chunk = max(1, CHUNK_STEPS // nsp) if method == "newmark" else 1
+    T = 2.0 * np.pi / omega
+    n = system.n_dof
+    xs, vs, taus = [], [], []
+    px, pv = [x.copy()], [v.copy()]  # Poincare samples from tau = 0
+    taken, done, steps, stats = 0, 0, 0, {}
+    error, retried = None, False
     t0 = time.perf_counter()
-    raw = _run(system, omega, method, total, x, v, plan, nsp, options)
-    wall = time.perf_counter() - t0
+    while done < total:
+        m = min(chunk, total - done)
+        lo, hi = done * nsp, (done + m) * nsp
+        local = _chunk_plan(plan, taken, lo, hi)
+        try:
+            raw = _run(system, omega, method, m, x, v, local, nsp, options, prepared,
+                       period_offset=done)
+        except IntegrationError as exc:
+            if m > 1 and not retried:  # redo period by period: keep every finished period
+                chunk, retried = 1, True
+                continue
+            error = exc
+            break
+        if local.count:
+            i = lo + local.indices()
+            taus.append((i // nsp) * T + (i % nsp) * (T / nsp))
+            xs.append(raw.x)
+            vs.append(raw.v)
+            taken += local.count
+        px += [raw.x_poincare[:, j].copy() for j in range(1, m + 1)]
+        pv += [raw.v_poincare[:, j].copy() for j in range(1, m + 1)]
+        steps += raw.steps
+        for key, val in raw.stats.items():
+            if isinstance(val, int) and not isinstance(val, bool) and key != "steps_per_period":
+                stats[key] = stats.get(key, 0) + val
+            else:
+                stats[key] = val
+        x, v = raw.x_poincare[:, -1].copy(), raw.v_poincare[:, -1].copy()
+        done += m
+        if progress is not None:
+            progress(done, total)
+    elapsed = time.perf_counter() - t0
+    ex = Excitation.from_system(system, omega)
+    tau = np.concatenate(taus) if taus else np.zeros(0)
+    X = np.concatenate(xs, axis=1) if xs else np.zeros((n, 0))
+    V = np.concatenate(vs, axis=1) if vs else np.zeros((n, 0))
+    q = ex.coord @ X
+    u = q - ex.offset(tau).reshape(q.shape)
+    k = np.arange(first, max(first, done) + 1) if done >= first else np.zeros(0, dtype=int)
+    PX = np.array(px).T.reshape(n, -1)[:, k] if k.size else np.zeros((n, 0))
+    PV = np.array(pv).T.reshape(n, -1)[:, k] if k.size else np.zeros((n, 0))
     opts = {"steps_per_period": nsp, "record": record, "record_every": int(record_every),
-            "transient_periods": int(transient_periods), "periods": int(periods)}
+            "transient_periods": first, "periods": int(periods)}
     if options is not None:
-        opts.update({k: getattr(options, k) for k in options.__dataclass_fields__})
+        opts.update({key: getattr(options, key) for key in options.__dataclass_fields__})
         opts["steps_per_period"] = nsp
-    return _response(system, omega, method, raw, int(transient_periods), int(periods), opts,
-                     wall)
+    status, message = Status.SUCCESS, f"integrated {total} base periods"
+    if error is not None:
+        status = Status.BLOWUP
+        message = (f"{error}; kept the {done} base periods before it (try a smaller step, "
+                   f"--steps-per-period, the reference method, or check the damping)")
+    response = TimeResponse(
+        system=system, omega=float(omega), method=method, tau=tau, x=X, v=V, q=q, u=u,
+        poincare_tau=T * k, poincare_x=PX, poincare_v=PV, steps=steps,
+        wall_time=elapsed, options=opts, stats=stats,
+        status=status, message=message, periods_done=done, error=error)
+    if error is not None and raise_on_failure:
+        raise error
+    return response
 
 
 @dataclass(frozen=True)

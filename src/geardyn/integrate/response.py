@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class TimeResponse:
+class TimeResponse(Outcome):
     """A time response of a :class:`~geardyn.model.system.System` at base frequency ``W``.
 
     ``tau`` (``nt``,) are the recorded instants and ``x``, ``v`` (``n_dof x nt``) displacement
@@ -79,6 +80,13 @@ class TimeResponse:
     wall_time: float
     options: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    #: :mod:`geardyn.status`: ``success``, or ``blowup`` with the periods before it kept
+    status: Status = Status.SUCCESS
+    message: str = ""
+    #: base periods integrated from ``tau = 0``, transient included (all of them on success)
+    periods_done: int | None = None
+    #: the :class:`~geardyn.errors.IntegrationError` that ended the run early, if any
+    error: Exception | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("tau", "x", "v", "q", "u", "poincare_tau", "poincare_x", "poincare_v"):

@@ -57,12 +57,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from geardyn.errors import ConfigError
-from geardyn.model.params import PARAMETERS, PRESETS, GearPair, GearSystem
+from geardyn.harmonic.basis import HARMONICS_PER_EXCITATION
+from geardyn.model.params import PARAMETERS, PRESETS, RULE_TEXT, GearPair, GearSystem
 from geardyn.model.params import preset as gear_preset
 from geardyn.model.system import Backlash, Forcing, System, TrigTerm
 
-#: default harmonics per excitation harmonic (see :func:`default_harmonics`)
-HARMONICS_PER_EXCITATION = 15
 #: sanity limit on the harmonic count: the Newton Jacobian has ``(n (2N+1))**2`` entries
 MAX_HARMONICS = 2048
 #: minimum default waveform samples per period
@@ -72,12 +71,6 @@ MAX_SAMPLES = 2**20
 #: highest harmonic a forcing/offset/stiffness term may name
 MAX_TERM_HARMONIC = MAX_HARMONICS
 
-_RULE_TEXT = {
-    "pos": "a finite number > 0",
-    "nonneg": "a finite number >= 0",
-    "finite": "a finite number",
-    "int>=1": "an integer >= 1",
-}
 
 # -- schema -------------------------------------------------------------------------------------
 
@@ -90,7 +83,7 @@ class _Section(BaseModel):
 
 def _gear_field(name: str) -> tuple[Any, Any]:
     unit, description, rule = PARAMETERS[name]
-    doc = f"{description} [{unit}]; {_RULE_TEXT[rule]}"
+    doc = f"{description} [{unit}]; {RULE_TEXT[rule]}"
     if rule == "int>=1":
         return (int | None, Field(None, ge=1, description=doc))
     bounds = {"pos": {"gt": 0.0}, "nonneg": {"ge": 0.0}, "finite": {}}[rule]
@@ -216,14 +209,12 @@ class ConfigFile(_Section):
 
 def default_harmonics(system: System, gear: GearSystem | None = None,
                       subharmonic: int = 1) -> int:
-    """The default harmonic count.
+    """The default harmonic count: :func:`geardyn.harmonic.basis.default_harmonics` (15 per
+    harmonic of the fastest excitation: the mesh of a gear pair), the rule the library uses
+    too. ``gear`` is accepted for compatibility; its mesh harmonic is in ``system.meta``."""
+    from geardyn.harmonic.basis import default_harmonics as rule
 
-    Gear pair: 15 harmonics of the mesh frequency, i.e. ``15 * mesh_harmonic`` of ``W``;
-    generic system: ``15 * max(1, system.max_harmonic())``. Both times ``subharmonic``
-    (the basis frequency is ``W / subharmonic``).
-    """
-    per = gear.mesh_harmonic if gear is not None else max(1, system.max_harmonic())
-    return HARMONICS_PER_EXCITATION * per * subharmonic
+    return rule(system, subharmonic)
 
 
 def default_samples(n_harmonics: int) -> int:
@@ -267,13 +258,20 @@ class Problem:
     def pair(self) -> GearPair | None:
         return self.gear.pair if self.gear is not None else None
 
+    @property
+    def frequency(self) -> Any:
+        """The :class:`~geardyn.model.frequency.FrequencyMap` ``omega <-> W``."""
+        from geardyn.model.frequency import IDENTITY
+
+        return self.gear.frequency if self.gear is not None else IDENTITY
+
     def base_frequency(self, omega: float) -> float:
         """``W`` for the command-line ``--omega``: ``w1/w0`` of a gear pair, ``W`` itself else."""
-        return self.gear.base_frequency(omega) if self.gear is not None else float(omega)
+        return self.frequency.base(omega)
 
     def omega_mesh(self, omega: float) -> float | None:
         """Dimensionless mesh frequency ``z1 omega`` of a gear pair; ``None`` for a system."""
-        return self.gear.omega_mesh(omega) if self.gear is not None else None
+        return self.frequency.mesh(omega)
 
     def hb_options(self) -> Any:
         """:class:`~geardyn.harmonic.newton.HBOptions` from the solver settings."""
@@ -305,11 +303,13 @@ class Problem:
         return dumps(self.document)
 
     def omega_meaning(self) -> str:
-        if self.gear is not None:
-            return (f"omega = w1/w0 (rotational frequency of gear 1); base frequency "
-                    f"W = {self.gear.base_per_omega:.6g} * omega; mesh frequency we/w0 = "
-                    f"z1 * omega = harmonic {self.gear.mesh_harmonic} of W")
-        return "omega = W, the base frequency of the dimensionless system"
+        return self.frequency.meaning()
+
+    def with_preset(self, preset: str | None) -> Problem:
+        """This problem, naming ``preset`` as its origin (titles and provenance)."""
+        import dataclasses
+
+        return dataclasses.replace(self, preset=preset)
 
     def describe(self) -> str:
         """Multi-line summary: parameters, scales, frequency mapping, solver and the System."""
@@ -458,7 +458,7 @@ def _parse_number(name: str, text: str, origin: str) -> float | int:
                           f"(got {_show(text)})")
     if rule == "int>=1" and isinstance(value, float):
         if not value.is_integer():
-            raise ConfigError(f"{origin}: gear.{name}: must be {_RULE_TEXT[rule]} "
+            raise ConfigError(f"{origin}: gear.{name}: must be {RULE_TEXT[rule]} "
                               f"(got {_show(text)})")
         value = int(value)
     if rule != "int>=1" and isinstance(value, int):
@@ -747,7 +747,7 @@ def _rule(err: Mapping[str, Any], loc: tuple) -> str:
         return f"must be an array (got {value})"
     if len(loc) == 2 and loc[0] == "gear" and loc[1] in PARAMETERS:
         unit, _, rule = PARAMETERS[loc[1]]
-        return f"must be {_RULE_TEXT[rule]}{_in_unit(unit)} (got {value})"
+        return f"must be {RULE_TEXT[rule]}{_in_unit(unit)} (got {value})"
     msg = str(err["msg"])
     for lead in ("Input should be ", "Value should be ", "List should ", "Input should "):
         if msg.startswith(lead):
@@ -801,3 +801,79 @@ def _show(value: Any, limit: int = 80) -> str:
 
 def _one_line(text: str) -> str:
     return " ".join(text.split())
+
+
+# -- problems from objects (the library's entry points) ------------------------------------------
+
+
+def system_document(system: System) -> dict[str, Any]:
+    """The ``[system]`` table of a :class:`System`: :func:`resolve` of it gives the system
+    back (every matrix, element and forcing term; labels and meta are not part of it)."""
+
+    def terms(ts) -> list[dict[str, Any]]:
+        return [{"harmonic": t.harmonic, "cos": t.cos, "sin": t.sin} for t in ts]
+
+    return {
+        "mass": np.asarray(system.mass, dtype=float).tolist(),
+        "damping": np.asarray(system.damping, dtype=float).tolist(),
+        "stiffness": np.asarray(system.stiffness, dtype=float).tolist(),
+        "backlash": [{"coordinate": e.coordinate.tolist(), "load": e.load.tolist(),
+                      "stiffness": e.stiffness, "half_gap": e.half_gap,
+                      "stiffness_variation": terms(e.stiffness_variation),
+                      "offset": terms(e.offset)} for e in system.backlash],
+        "forcing": [{"dof": f.dof, "harmonic": f.harmonic, "cos": f.cos, "sin": f.sin,
+                     "omega_power": f.omega_power} for f in system.forcing],
+    }
+
+
+def problem(target: Any = None, *, preset: str | None = None, sets: Any = (),
+            **solver: Any) -> Problem:
+    """The resolved :class:`Problem` of a preset, config file, :class:`GearPair`,
+    :class:`GearSystem` or :class:`System` (``geardyn.problem``; see :func:`as_problem`)."""
+    return as_problem(target, preset=preset, sets=sets, **solver)
+
+
+def as_problem(target: Any = None, *, preset: str | None = None, sets: Any = (),
+               **solver: Any) -> Problem:
+    """A :class:`Problem` from whatever a library user holds.
+
+    ``target``: a :class:`Problem` (returned as it is unless solver settings are given), a
+    :class:`GearPair` or :class:`GearSystem` (SI parameters), a generic :class:`System`, a
+    config file path, a preset name, or ``None`` with ``preset``. ``sets`` are ``--set``
+    style overrides (``{"c0": 0.5}`` or ``["c0=0.5"]``); ``solver`` keywords are the
+    ``[solver]`` settings (``harmonics=30, method="aft", tol=1e-9, subharmonic=2``).
+    Invalid input raises :class:`ConfigError` naming the parameter and the rule.
+    """
+    solver = {k: v for k, v in solver.items() if v is not None}
+    if isinstance(target, Problem):
+        if not solver and not sets:
+            return target
+        return resolve(document=target.document, sets=sets, solver=solver,
+                       source="problem").with_preset(target.preset)
+    if isinstance(target, GearSystem):
+        target = target.pair
+    if isinstance(target, GearPair):
+        return resolve(document={"gear": target.as_dict()}, sets=sets, solver=solver,
+                       source="GearPair")
+    if isinstance(target, System):
+        return resolve(document={"system": system_document(target)}, sets=sets,
+                       solver=solver, source="System")
+    if isinstance(target, str | Path) and (isinstance(target, Path) or target not in PRESETS):
+        return resolve(config=target, sets=sets, solver=solver)
+    if isinstance(target, str):
+        preset = target
+    if target is None or isinstance(target, str):
+        return resolve(preset=preset, sets=sets, solver=solver)
+    raise ConfigError(f"problem: must be a Problem, GearPair, GearSystem, System, a config "
+                      f"path or a preset name (got {type(target).__name__})")
+
+
+def saved_problem(directory: Any) -> Problem:
+    """The :class:`~geardyn.io.config.Problem` of a run folder: its ``config.toml`` with the
+    preset named in ``run.json`` (titles name it)."""
+    import json
+
+    d = Path(directory)
+    manifest = json.loads((d / "run.json").read_text(encoding="utf-8"))
+    preset = (manifest.get("parameters") or {}).get("preset")
+    return resolve(config=str(d / "config.toml")).with_preset(preset)

@@ -10,6 +10,8 @@ dimension and ``_Encoding = utf-8``, attributes as text, int32 or float64.
 
 from __future__ import annotations
 
+from typing import Any
+
 
 def table_dataset(cols: dict[str, list], attrs: dict) -> NetCDF3:
     """A CSV table as a netCDF dataset: one variable per column along ``point`` (text columns
@@ -70,7 +72,9 @@ def dataset(data_vars: dict, coords: dict | None = None, attrs: dict | None = No
     attrs = dict(attrs or {})
     if set(extra) - used:
         attrs["coordinates"] = " ".join(c for c in extra if c not in used)
-    return NetCDF3(sizes, variables, attrs)
+    out = NetCDF3(sizes, variables, attrs)
+    out.coords = {name for name, _, c in specs if c}
+    return out
 
 
 class NetCDF3:
@@ -80,6 +84,22 @@ class NetCDF3:
 
     def __init__(self, sizes: dict, variables: list, attrs: dict | None = None) -> None:
         self.sizes, self.variables, self.attrs = dict(sizes), list(variables), attrs or {}
+        #: names of the coordinate variables (set by :func:`dataset`)
+        self.coords: set[str] = set()
+
+    def to_xarray(self) -> Any:
+        """The same dataset as an :class:`xarray.Dataset` (what reading the file back with
+        xarray gives, without the file): the library results' ``to_dataset()``."""
+        import numpy as np
+        import xarray as xr
+
+        data, coords = {}, {}
+        for name, dims, values, attrs in self.variables:
+            attrs = {k: v for k, v in attrs.items() if k != "coordinates"}
+            entry = (dims, np.asarray(values), attrs)
+            (coords if name in self.coords else data)[name] = entry
+        attrs = {k: v for k, v in self.attrs.items() if k != "coordinates"}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def to_netcdf(self, path=None, engine: str = "scipy") -> bytes:  # noqa: ARG002
         import struct
@@ -103,6 +123,12 @@ class NetCDF3:
                     out += name(k) + struct.pack(">ii", 2, len(b)) + pad(b)
                 elif isinstance(v, bool | int | np.integer):
                     out += name(k) + struct.pack(">iii", 4, 1, int(v))
+                elif np.ndim(v) == 1 and np.asarray(v).dtype.kind in "iub":  # CF flag_values
+                    a = np.asarray(v, dtype=">i4")
+                    out += name(k) + struct.pack(">ii", 4, a.size) + a.tobytes()
+                elif np.ndim(v) == 1:
+                    a = np.asarray(v, dtype=">f8")
+                    out += name(k) + struct.pack(">ii", 6, a.size) + a.tobytes()
                 else:
                     out += name(k) + struct.pack(">iid", 6, 1, float(v))
             return out

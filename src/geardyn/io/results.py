@@ -3,8 +3,8 @@
 These turn a :class:`~geardyn.harmonic.solution.PeriodicSolution` of a
 :class:`~geardyn.io.config.Problem` into the files of ``geardyn solve`` (and are meant to be
 reused by later subcommands): :func:`solution_record` (``solution.json``),
-:func:`waveform_columns` (``waveform.csv``), :func:`solution_dataset` (``solution.nc``) and
-:func:`waveform_figure` (``waveform.png``).
+:func:`waveform_columns` (``waveform.csv``) and :func:`solution_dataset` (``solution.nc``);
+the figures are drawn in :mod:`geardyn.plots`.
 
 Conventions: ``tau = w0 t``; columns ``x1..xn`` are the DOFs, ``q`` (gear pair) or
 ``q1..qm`` (generic system) the element coordinates ``q = w . x``, ``u`` the dead-zone
@@ -201,66 +201,6 @@ def solution_dataset(problem: Problem, sol: Any, omega: float, columns: dict[str
     return netcdf3.dataset(data_vars, coords, nc_attrs(meta))
 
 
-def waveform_figure(problem: Problem, sol: Any, omega: float,
-                    columns: dict[str, np.ndarray]) -> Any:
-    """Figure of the waveform: the DOFs (top) and the element coordinate(s) (bottom)."""
-    from geardyn.plots import import_matplotlib
-
-    import_matplotlib()
-    from matplotlib.figure import Figure  # no pyplot: no global state, no GUI backend
-
-    fig = Figure(figsize=(8.0, 6.0), layout="constrained")
-    ax_x, ax_q = fig.subplots(2, 1, sharex=True)
-    tau = columns["tau"]
-    for i in range(problem.system.n_dof):
-        ax_x.plot(tau, columns[f"x{i + 1}"], label=f"x{i + 1}", lw=1.0)
-    ax_x.set_ylabel("x_i = rb_i theta_i / bc [-]" if problem.is_gear_pair
-                    else "x_i [dimensionless]")
-    ax_x.legend(loc="best", fontsize="small")
-    ax_x.grid(True, alpha=0.3)
-    elements = problem.system.backlash
-    if "dte_m" in columns:
-        b_m = problem.gear.dte_scale * elements[0].half_gap  # type: ignore[union-attr]
-        ax_q.plot(tau, columns["dte_m"], lw=1.0, label="dte")
-        # the gap is on u = q - E; plotting E +- b shows where contact is made
-        e_m = problem.gear.dte_scale * (columns["q"] - columns["u"])  # type: ignore[union-attr]
-        ax_q.plot(tau, e_m + b_m, "k--", lw=0.7, label="E +- b")
-        ax_q.plot(tau, e_m - b_m, "k--", lw=0.7)
-        ax_q.set_ylabel("dte = bc q [m]")
-    else:
-        for e, name in enumerate(element_names(problem)):
-            line = ax_q.plot(tau, columns[name], lw=1.0, label=name)[0]
-            off = columns[name] - columns["u" + name[1:]]
-            b = elements[e].half_gap
-            ax_q.plot(tau, off + b, "--", lw=0.7, color=line.get_color())
-            ax_q.plot(tau, off - b, "--", lw=0.7, color=line.get_color())
-        ax_q.set_ylabel("q_e = w_e . x [dimensionless]")
-    if ax_q.lines:
-        ax_q.legend(loc="best", fontsize="small")
-    ax_q.grid(True, alpha=0.3)
-    ax_q.set_xlabel("tau = w0 t [dimensionless]" if problem.is_gear_pair
-                    else "tau [dimensionless]")
-    fig.suptitle(figure_title(problem, sol, omega), fontsize="medium")
-    return fig
-
-
-def figure_title(problem: Problem, sol: Any, omega: float) -> str:
-    """Two-line title naming the frequencies, the key parameters and the solver."""
-    status = "converged" if sol.converged else "NOT converged"
-    solver = (f"N = {sol.basis.n_harmonics} harmonics ({sol.method}), {status}, "
-              f"residual {sol.residual:.2e}")
-    if problem.gear is not None:
-        p = problem.gear.pair
-        name = f"preset {problem.preset}" if problem.preset else "gear pair"
-        return (f"{name}: omega = w1/w0 = {omega:.6g}, W = {sol.omega:.6g}, "
-                f"we/w0 = {problem.omega_mesh(omega):.6g}\n"
-                f"c0 = {p.c0:g}, e0 = {p.e0:g}, f0 = {p.f0:g}, b/bc = {p.b / p.bc:g}, "
-                f"bc = {p.bc:g} m; {solver}")
-    s = problem.system
-    return (f"system: {s.n_dof} DOF, {s.n_elements} element(s), W = {sol.omega:.6g}\n"
-            f"half gaps {[e.half_gap for e in s.backlash]}; {solver}")
-
-
 # -- time responses (geardyn simulate, geardyn compare) ----------------------------------------
 
 
@@ -396,121 +336,3 @@ def frequency_line(problem: Problem, omega: float) -> str:
         return (f"{name}: omega = w1/w0 = {omega:.6g}, W = {W:.6g}, "
                 f"we/w0 = {problem.omega_mesh(omega):.6g}")
     return f"system: W = {W:.6g}"
-
-
-def wrap_title(title: str, width: int = 96) -> str:
-    """``title`` with every line wrapped at ``width`` characters (figure titles)."""
-    import textwrap
-
-    return "\n".join("\n".join(textwrap.wrap(line, width)) or line
-                     for line in title.splitlines())
-
-
-def _thin(n: int, limit: int) -> slice:
-    return slice(None, None, max(1, -(-n // limit)))
-
-
-def timeseries_figure(problem: Problem, columns: dict[str, np.ndarray],
-                      poincare: dict[str, np.ndarray], *, title: str,
-                      max_points: int = 200_000) -> Any:
-    """Figure of a time response: the DOFs, the element coordinate(s) with the gap
-    boundaries ``E +- b``, and the Poincare section ``(q, dq/dtau)`` at ``tau = k T``.
-
-    Lines are thinned to at most ``max_points`` points (plain striding; the CSV has all).
-    """
-    from geardyn.plots import import_matplotlib
-
-    import_matplotlib()
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 8.5), layout="constrained")
-    ax_x, ax_q, ax_p = fig.subplots(3, 1, height_ratios=(1.0, 1.0, 1.1))
-    tau = columns["tau"]
-    sl = _thin(tau.size, max_points)
-    gear = problem.gear is not None and "dte_m" in columns
-    for i in range(problem.system.n_dof):
-        ax_x.plot(tau[sl], columns[f"x{i + 1}"][sl], lw=0.8, label=f"x{i + 1}")
-    ax_x.set_ylabel("x_i = rb_i theta_i / bc [-]" if gear else "x_i [dimensionless]")
-    ax_x.set_xlabel("tau = w0 t [dimensionless]" if gear else "tau [dimensionless]")
-    ax_x.grid(True, alpha=0.3)
-    elements = problem.system.backlash
-    names = element_names(problem)
-    if gear:
-        scale = problem.gear.dte_scale  # type: ignore[union-attr]
-        b_m = scale * elements[0].half_gap
-        ax_q.plot(tau[sl], columns["dte_m"][sl], lw=0.8, label="dte")
-        e_m = scale * (columns["q"] - columns["u"])
-        ax_q.plot(tau[sl], (e_m + b_m)[sl], "k--", lw=0.6, label="E +- b (contact beyond)")
-        ax_q.plot(tau[sl], (e_m - b_m)[sl], "k--", lw=0.6)
-        ax_q.set_ylabel("dte = bc q [m]")
-    else:
-        for e, name in enumerate(names):
-            line = ax_q.plot(tau[sl], columns[name][sl], lw=0.8, label=name)[0]
-            off = (columns[name] - columns["u" + name[1:]])[sl]
-            b = elements[e].half_gap
-            ax_q.plot(tau[sl], off + b, "--", lw=0.6, color=line.get_color())
-            ax_q.plot(tau[sl], off - b, "--", lw=0.6, color=line.get_color())
-        ax_q.set_ylabel("q_e = w_e . x [dimensionless]")
-    ax_q.set_xlabel(ax_x.get_xlabel())
-    ax_q.grid(True, alpha=0.3)
-    for ax in (ax_x, ax_q):
-        if ax.lines:
-            ax.legend(loc="upper right", fontsize="small")
-    # Poincare section of each element: q and dq/dtau = w . v at tau = k T
-    v = np.stack([poincare[f"v{i + 1}"] for i in range(problem.system.n_dof)])
-    for e, name in enumerate(names):
-        dq = elements[e].coordinate @ v
-        k = poincare["tau"].size
-        ax_p.scatter(poincare[name], dq, s=6 if k > 50 else 14, c=np.arange(k), cmap="viridis",
-                     label=f"{name} (colour: period)")
-    ax_p.set_xlabel("q = x1 - x2 at tau = k T [dimensionless]" if gear
-                    else "q_e at tau = k T [dimensionless]")
-    ax_p.set_ylabel("dq/dtau at tau = k T [dimensionless]")
-    ax_p.set_title("Poincare section (one point per base period)", fontsize="small")
-    ax_p.grid(True, alpha=0.3)
-    if names:
-        ax_p.legend(loc="best", fontsize="small")
-    fig.suptitle(wrap_title(title), fontsize="medium")
-    return fig
-
-
-def comparison_figure(problem: Problem, hb: dict[str, np.ndarray], tm: dict[str, np.ndarray],
-                      *, title: str, circles: int = 96) -> Any:
-    """Seed Fig. 3: the HB waveform (circles) over the time integration (line), one panel per
-    DOF, and a last panel with their difference relative to the peak-to-peak.
-
-    ``hb`` and ``tm`` are tables on the same ``tau`` grid (:func:`state_columns`); about
-    ``circles`` HB samples are marked.
-    """
-    from geardyn.plots import import_matplotlib
-
-    import_matplotlib()
-    from matplotlib.figure import Figure
-
-    n = problem.system.n_dof
-    fig = Figure(figsize=(8.0, 2.3 * (n + 1) + 0.6), layout="constrained")
-    axes = fig.subplots(n + 1, 1, sharex=True)
-    tau = tm["tau"]
-    step = max(1, tau.size // circles)
-    gear = problem.gear is not None
-    for i, ax in enumerate(axes[:n]):
-        name = f"x{i + 1}"
-        ax.plot(tau, tm[name], "-", color="tab:blue", lw=1.2, label="Newmark (from rest)")
-        ax.plot(hb["tau"][::step], hb[name][::step], "o", mfc="none", color="tab:red", ms=5,
-                label="IHBM")
-        ax.set_ylabel(f"{name} = rb{i + 1} th{i + 1} / bc [-]" if gear
-                      else f"{name} [dimensionless]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
-    ax = axes[n]
-    for i in range(n):
-        name = f"x{i + 1}"
-        ptp = float(np.ptp(hb[name])) or 1.0
-        ax.plot(tau, (tm[name] - hb[name]) / ptp, lw=1.0, label=name)
-    ax.set_ylabel("(Newmark - IHBM) / peak-to-peak [-]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize="small")
-    ax.set_xlabel("tau = w0 t [dimensionless], one steady-state period from tau = k T" if gear
-                  else "tau [dimensionless], one steady-state period from tau = k T")
-    fig.suptitle(wrap_title(title), fontsize="medium")
-    return fig

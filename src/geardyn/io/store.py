@@ -448,6 +448,37 @@ class OutputFolder:
         write_json(self.path / MANIFEST, self.manifest)
 
 
+def as_output(target: Any, command: str, parameters: Mapping[str, Any] | None = None
+              ) -> OutputFolder:
+    """``target`` if it is an :class:`OutputFolder`, else a prepared folder at that path for
+    a library result's ``write`` (a folder holding another run is replaced, as with
+    ``--force``; the manifest records the command and the parameters)."""
+    if isinstance(target, OutputFolder):
+        return target
+    out = OutputFolder(target, command=command, parameters=parameters, force=True).prepare()
+    out.complete()
+    return out
+
+
+def float_columns(columns: Mapping[str, list[str]], names: Any = None) -> dict[str, Any]:
+    """Text columns of :func:`geardyn.io.store.read_csv` as float arrays (exact)."""
+    import numpy as np
+
+    return {k: np.array([float(c) for c in columns[k]], dtype=float)
+            for k in (columns if names is None else names)}
+
+
+def saved_attr(path: Any, name: str) -> Any:
+    """Attribute ``name`` of a saved netCDF dataset, JSON-decoded (figure settings etc.)."""
+    import json
+
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="scipy") as ds:
+        value = ds.attrs[name]
+    return json.loads(value) if isinstance(value, str) else value
+
+
 def _printable(text: str) -> str:
     return text if text.isprintable() else repr(text)
 

@@ -47,7 +47,7 @@ PARAMETERS: dict[str, tuple[str, str, str]] = {
     "phe": ("rad", "phase of the transmission error fluctuation", "finite"),
 }
 
-_RULE_TEXT = {
+RULE_TEXT = {
     "pos": "a finite number > 0",
     "nonneg": "a finite number >= 0",
     "finite": "a finite number",
@@ -216,7 +216,8 @@ class GearPair:
             ),
             forcing=tuple(forcing),
             labels=("x1", "x2"),
-            meta={"model": "gear_pair", "gear": self.as_dict(), "scales": d},
+            meta={"model": "gear_pair", "gear": self.as_dict(), "scales": d,
+                  "mesh_harmonic": m},
         )
         return GearSystem(pair=self, system=system, base_per_omega=self.base_per_omega(),
                           mesh_harmonic=m)
@@ -231,16 +232,23 @@ class GearSystem:
     base_per_omega: float
     mesh_harmonic: int
 
+    @property
+    def frequency(self):
+        """The :class:`~geardyn.model.frequency.FrequencyMap` ``omega <-> W`` of this pair."""
+        from geardyn.model.frequency import FrequencyMap
+
+        return FrequencyMap(self.base_per_omega, float(self.pair.z1), self.mesh_harmonic)
+
     def base_frequency(self, omega: float) -> float:
         """``W`` for the rotational frequency ``omega = w1/w0``."""
-        return self.base_per_omega * omega
+        return self.frequency.base(omega)
 
     def omega_from_base(self, W: float) -> float:
-        return W / self.base_per_omega
+        return self.frequency.omega(W)
 
     def omega_mesh(self, omega: float) -> float:
         """Dimensionless mesh frequency ``we/w0 = z1 omega``."""
-        return self.pair.z1 * omega
+        return self.frequency.mesh(omega)
 
     @property
     def dte_scale(self) -> float:
@@ -253,24 +261,24 @@ def _check(name: str, value: Any) -> float | int:
     label = f"GearPair.{name}"
     if rule == "int>=1":
         if isinstance(value, bool):
-            raise ConfigError(f"{label}: must be {_RULE_TEXT[rule]} (got {value!r})")
+            raise ConfigError(f"{label}: must be {RULE_TEXT[rule]} (got {value!r})")
         if isinstance(value, float) and value.is_integer():
             value = int(value)
-        require(isinstance(value, int), label, _RULE_TEXT[rule], value)
-        require(value >= 1, label, _RULE_TEXT[rule], value)
+        require(isinstance(value, int), label, RULE_TEXT[rule], value)
+        require(value >= 1, label, RULE_TEXT[rule], value)
         return int(value)
     if isinstance(value, bool):
-        raise ConfigError(f"{label}: must be {_RULE_TEXT[rule]} in {unit} (got {value!r})")
+        raise ConfigError(f"{label}: must be {RULE_TEXT[rule]} in {unit} (got {value!r})")
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ConfigError(
-            f"{label}: must be {_RULE_TEXT[rule]} in {unit} (got {value!r})"
+            f"{label}: must be {RULE_TEXT[rule]} in {unit} (got {value!r})"
         ) from None
     ok = math.isfinite(v) and (
         (rule == "pos" and v > 0) or (rule == "nonneg" and v >= 0) or rule == "finite"
     )
-    require(ok, label, f"{_RULE_TEXT[rule]} in {unit}", value)
+    require(ok, label, f"{RULE_TEXT[rule]} in {unit}", value)
     return v
 
 

@@ -76,11 +76,6 @@ class ContactSchedule:
         return int(self.chi.shape[0])
 
 
-def _root_grid(degree: int) -> int:
-    """Bracketing grid of :func:`contact_segments`, the rule :class:`HBProblem` uses."""
-    return int(2 ** int(np.ceil(np.log2(max(256, 16 * degree)))))
-
-
 def element_segments(solution: PeriodicSolution, index: int) -> ContactSegments:
     """Exact contact segments (in the basis phase ``t``) of element ``index`` (computed once
     per solution: :meth:`PeriodicSolution.contact_segments`)."""

@@ -21,6 +21,7 @@ is in flight and propagates at once.
 
 from __future__ import annotations
 
+import contextlib
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from geardyn.status import Outcome, Status
 from geardyn.sweeps.executor import Executor
 from geardyn.sweeps.progress import Progress
 
@@ -141,6 +143,72 @@ def run_tasks(
     return results
 
 
+@dataclass
+class SweepOutcome(Outcome):
+    """What :func:`run_sweep` finished: the decoded chunks by key and why it ended
+    (:mod:`geardyn.status`: ``success``, ``interrupted`` by a signal, or ``lost`` executor
+    resources); ``computed`` chunks ran in this call, the rest came from the store."""
+
+    results: dict[str, Any]
+    status: Status
+    message: str
+    computed: int
+    total: int
+    signal: str | None = None
+
+
+def run_sweep(tasks: Iterable[Task], fn: Callable[[Any], Any], *, executor: Executor,
+              store: Any, encode: Callable[[Any], Encoded],
+              decode: Callable[[Mapping[str, np.ndarray], Mapping[str, Any]], Any],
+              successors: Callable[[Task, Any], Iterable[Task]] | None = None,
+              total: int | None = None, progress: Progress | None = None,
+              on_chunk: Callable[[str, bool], None] | None = None) -> SweepOutcome:
+    """:func:`run_tasks`, with an interruption (Ctrl-C, SIGTERM) or a lost cluster returned
+    as a status instead of raised: the chunks finished so far are loaded from the store and
+    the message says how many are kept and that a rerun resumes. A task that raises still
+    raises (a numerical failure is not the executor's)."""
+    import signal
+
+    from geardyn.errors import ExecutorLost
+
+    computed = [0]
+
+    def counted(key: str, was_computed: bool) -> None:
+        computed[0] += int(was_computed)
+        if on_chunk is not None:
+            on_chunk(key, was_computed)
+
+    n = total if total is not None else "?"
+    where = getattr(store, "folder", None)
+    kept = f" in {where}" if where is not None else " (in memory)"
+    try:
+        results = run_tasks(tasks, fn, executor=executor, store=store, encode=encode,
+                            decode=decode, successors=successors, total=total,
+                            progress=progress, on_chunk=counted)
+        return SweepOutcome(results, Status.SUCCESS,
+                            f"{len(results)} chunks ({computed[0]} computed)", computed[0],
+                            len(results))
+    except KeyboardInterrupt as exc:
+        with contextlib.suppress(Exception):
+            executor.abort()
+        signum = int(getattr(exc, "signum", signal.SIGINT))
+        name = signal.Signals(signum).name
+        status, message = Status.INTERRUPTED, f"interrupted ({name})"
+        lost_signal = name
+    except ExecutorLost as exc:
+        with contextlib.suppress(Exception):
+            executor.abort()
+        status, message, lost_signal = Status.LOST, str(exc), None
+    results = {}
+    for key in store.keys():
+        value = _try_load(store, key, decode)
+        if value is not None:
+            results[key] = value
+    message = (f"{message}: {len(results)} of {n} chunks saved{kept}; rerun the same command "
+               f"to resume" + (" (on a running cluster)" if status is Status.LOST else ""))
+    return SweepOutcome(results, status, message, computed[0], len(results), lost_signal)
+
+
 def _try_load(store: Any, key: str, decode: Callable[..., Any]) -> Any:
     if not store.has(key):
         return None
@@ -150,4 +218,4 @@ def _try_load(store: Any, key: str, decode: Callable[..., Any]) -> Any:
         return None  # unreadable or foreign: compute it again
 
 
-__all__ = ["MemoryStore", "Task", "run_tasks"]
+__all__ = ["MemoryStore", "SweepOutcome", "Task", "run_sweep", "run_tasks"]

@@ -42,168 +42,13 @@ from geardyn.analysis.classify import MOTIONS, ClassifyOptions, Motion, classify
 from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
 from geardyn.errors import ConfigError, NumericalError, require
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
+from geardyn.studies.parameters import GearParameter, SystemParameter, parameter
 
 MODES = ("fresh", "up", "down")
-MOTION_COLORS = {"periodic": "tab:blue", "quasi-periodic": "tab:green", "chaotic": "tab:red"}
 #: Newmark steps per chunk aimed at by the default chunking (~0.3 s on one core)
 CHUNK_STEPS = 20_000_000
 MAX_VALUES_PER_CHUNK = 64
-
-
-# ---- the swept parameter ---------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class GearParameter:
-    """A :class:`~geardyn.model.params.GearPair` field (SI units) or ``omega`` (``w1/w0``).
-
-    ``omega`` is the fixed rotational frequency when another field is swept.
-    """
-
-    pair: Any  # GearPair
-    name: str
-    omega: float | None = None
-
-    def __post_init__(self) -> None:
-        from geardyn.model.params import PARAMETERS
-
-        name = self.name.removeprefix("gear.")
-        object.__setattr__(self, "name", name)
-        if name != "omega" and name not in PARAMETERS:
-            raise ConfigError(f"--param: {name!r} is not a gear parameter (known: omega, "
-                              f"{', '.join(PARAMETERS)})")
-        if name != "omega":
-            _fixed_omega(self.omega, name)
-
-    def build(self, value: float) -> tuple[System, float]:
-        """``(system, W)`` at ``value``."""
-        if self.name == "omega":
-            require(math.isfinite(value) and value > 0, "omega", "a finite number > 0", value)
-            gs = self.pair.to_system()
-            return gs.system, gs.base_frequency(float(value))
-        gs = self.pair.replace(**{self.name: _typed(self.name, value)}).to_system()
-        return gs.system, gs.base_frequency(float(self.omega))
-
-    @property
-    def unit(self) -> str:
-        from geardyn.model.params import PARAMETERS
-
-        if self.name == "omega":
-            return "dimensionless"
-        return PARAMETERS[self.name][0].replace("-", "count")
-
-    @property
-    def label(self) -> str:
-        if self.name == "omega":
-            return "omega = w1/w0 [dimensionless]"
-        return f"{self.name} [{self.unit}]"
-
-    def identity(self) -> dict[str, Any]:
-        return {"kind": "gear", "name": self.name, "omega": self.omega,
-                "gear": self.pair.as_dict()}
-
-
-@dataclass(frozen=True)
-class SystemParameter:
-    """The base frequency ``W`` (``name = "omega"``) of a generic :class:`System`, or a config
-    key path (``system.damping[1][1]``) of the resolved config ``document`` at fixed ``W``."""
-
-    name: str
-    system: System | None = None
-    document: Mapping[str, Any] | None = None
-    omega: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.name in ("omega", "W"):
-            object.__setattr__(self, "name", "omega")
-            require(self.system is not None or self.document is not None, "system",
-                    "given to sweep omega", None)
-        else:
-            if self.document is None:
-                raise ConfigError(f"--param {self.name}: a key path needs a config document "
-                                  f"(use --config with a [system])")
-            if not self.name.startswith("system."):
-                raise ConfigError(f"--param: {self.name!r} is not omega or a key path of the "
-                                  f"[system] (e.g. system.damping[1][1])")
-            _fixed_omega(self.omega, self.name)
-
-    def _system(self, sets: Mapping[str, Any] | None = None) -> System:
-        if self.document is None:
-            return self.system  # type: ignore[return-value]
-        from geardyn.io.config import resolve
-
-        return resolve(document=self.document, sets=dict(sets or {}), source="config").system
-
-    def build(self, value: float) -> tuple[System, float]:
-        if self.name == "omega":
-            require(math.isfinite(value) and value > 0, "omega", "a finite number > 0", value)
-            return self._system(), float(value)
-        return self._system({self.name: float(value)}), float(self.omega)  # type: ignore[arg-type]
-
-    @property
-    def unit(self) -> str:
-        return "dimensionless"
-
-    @property
-    def label(self) -> str:
-        return "W [dimensionless]" if self.name == "omega" else f"{self.name} [dimensionless]"
-
-    def identity(self) -> dict[str, Any]:
-        from geardyn.io.store import to_jsonable
-
-        if self.document is not None:
-            body: Any = to_jsonable(dict(self.document))
-        else:
-            s = self.system
-            body = {"mass": s.mass, "damping": s.damping, "stiffness": s.stiffness,
-                    "backlash": [e.__dict__ for e in s.backlash],
-                    "forcing": [f.__dict__ for f in s.forcing]}
-        return {"kind": "system", "name": self.name, "omega": self.omega,
-                "system": to_jsonable(body)}
-
-
-def _fixed_omega(omega: float | None, name: str) -> None:
-    if omega is None:
-        raise ConfigError(f"--omega: required when sweeping {name} (the fixed frequency)")
-    require(math.isfinite(omega) and omega > 0, "--omega", "a finite number > 0", omega)
-
-
-def _typed(name: str, value: float) -> float | int:
-    from geardyn.model.params import PARAMETERS
-
-    if PARAMETERS[name][2] == "int>=1":
-        if not float(value).is_integer():
-            raise ConfigError(f"{name}: must be an integer (got {value!r}); sweep integer "
-                              f"parameters over integer values")
-        return int(value)
-    return float(value)
-
-
-def parameter(target: Any, name: str, omega: float | None = None) -> GearParameter | \
-        SystemParameter:
-    """The swept parameter ``name`` of ``target``: a :class:`GearPair`, a
-    :class:`GearSystem`, a :class:`System` or a :class:`~geardyn.io.config.Problem`."""
-    from geardyn.model.params import GearPair, GearSystem
-
-    if isinstance(target, GearParameter | SystemParameter):
-        return target
-    if isinstance(target, GearSystem):
-        target = target.pair
-    if isinstance(target, GearPair):
-        return GearParameter(target, name, omega)
-    if isinstance(target, System):
-        return SystemParameter(name, system=target, omega=omega)
-    gear = getattr(target, "gear", None)
-    if gear is not None:  # a resolved Problem of a gear pair
-        return GearParameter(gear.pair, name, omega)
-    system = getattr(target, "system", None)
-    if isinstance(system, System):
-        doc = getattr(target, "document", None)
-        if name in ("omega", "W"):
-            return SystemParameter("omega", system=system)
-        return SystemParameter(name, document=doc, omega=omega)
-    raise ConfigError(f"bifurcation: cannot sweep a {type(target).__name__} (give a GearPair, "
-                      f"System or Problem)")
 
 
 # ---- initial states --------------------------------------------------------------------------
@@ -473,11 +318,25 @@ def decode_points(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]
 
 
 @dataclass(frozen=True)
-class BifurcationResult:
-    """Every (value, run) of a sweep, in value order then run order."""
+class BifurcationResult(Outcome):
+    """Every (value, run) of a sweep, in value order then run order.
+
+    ``problem`` is the resolved :class:`~geardyn.io.config.Problem` (when the sweep was run
+    on one: titles and provenance); ``hb`` the harmonic-balance overlay (``param, q,
+    stable``) when asked for. ``status`` is ``success`` for a finished sweep; an interrupted
+    one or one whose cluster was lost has ``interrupted`` / ``lost`` and only the points of
+    its finished chunks (the chunk store keeps them: a rerun resumes).
+    """
 
     plan: SweepPlan
     points: tuple[PointResult, ...]
+    problem: Any = None
+    hb: Mapping[str, Sequence[float]] | None = None
+    status: Status = Status.SUCCESS
+    message: str = ""
+    compute_s: float = 0.0
+    computed_chunks: int | None = None
+    signal: str | None = None  # the signal that interrupted the sweep
 
     @property
     def name(self) -> str:
@@ -555,6 +414,95 @@ class BifurcationResult:
             out[p.motion.motion] += 1
         return out
 
+    # -- output -------------------------------------------------------------------------------
+    def figure_settings(self) -> dict[str, Any]:
+        """What ``bifurcation.png`` needs besides the tables (labels, metres scale, title)."""
+        gear = getattr(self.problem, "gear", None)
+        q_label = ("q = x1 - x2 at tau = k T (Poincare section) [dimensionless]"
+                   if gear is not None else
+                   "q = w . x of element 1 at tau = k T (Poincare section) [dimensionless]")
+        return {"x_label": self.plan.spec.label, "q_label": q_label,
+                "dte_scale": gear.dte_scale if gear is not None else None,
+                "title": self.title()}
+
+    def title(self) -> str:
+        plan, problem = self.plan, self.problem
+        spec = plan.spec
+        fixed = "" if spec.name == "omega" else f" at omega = {spec.omega:g}"
+        head = ("system" if problem is None else f"preset {problem.preset}" if problem.preset
+                else "gear pair" if problem.is_gear_pair else "system")
+        pair = getattr(problem, "pair", None)
+        if pair is not None:  # the fixed coefficients the seed varies
+            shown = ", ".join(f"{k} = {getattr(pair, k):g}" for k in ("c0", "e0", "f0")
+                              if k != spec.name)
+            fixed += f" ({shown}, b/bc = {pair.b / pair.bc:g})"
+        st = plan.settings
+        return (f"{head}: Poincare section against {spec.name}{fixed}\n{plan.mode} sweep, "
+                f"{plan.runs} run(s) per value, {st.transient} transient + {st.record} "
+                f"recorded base periods")
+
+    def attrs(self) -> dict[str, Any]:
+        """Provenance of the dataset: version, parameters, options, figure settings."""
+        from geardyn import __version__
+
+        out: dict[str, Any] = {"geardyn_version": __version__,
+                               "figure": self.figure_settings(), "status": self.status.value}
+        if self.problem is not None:
+            out.update(parameters=self.problem.parameters(),
+                       solver=self.problem.solver_settings(),
+                       config_toml=self.problem.to_toml())
+        return out
+
+    def to_dataset(self) -> Any:
+        """The sweep as an :class:`xarray.Dataset` (what ``bifurcation.nc`` holds)."""
+        return bifurcation_dataset(self, attrs=self.attrs()).to_xarray()
+
+    def figure(self) -> Any:
+        """``bifurcation.png`` as a matplotlib figure."""
+        from geardyn.plots.bifurcation import draw_bifurcation
+
+        fig, cols = self.figure_settings(), self.poincare_columns()
+        return draw_bifurcation(cols["param"], cols["q"], [p.motion.motion for p in self.points],
+                                x_label=fig["x_label"], q_label=fig["q_label"],
+                                dte_scale=fig["dte_scale"], title=fig["title"], hb=self.hb)
+
+    def write(self, out: Any, *, figures: Any = None, attrs: dict | None = None
+              ) -> list[Path]:
+        """Write ``poincare.csv``, ``motion.csv``, ``regimes.json``, ``regimes.txt``,
+        ``config.toml``, ``bifurcation.nc``, ``hb.csv`` (with the overlay) and
+        ``bifurcation.png`` into ``out`` (a path or an
+        :class:`~geardyn.io.store.OutputFolder`)."""
+        from geardyn.io.store import as_output
+        from geardyn.plots import schedule
+        from geardyn.plots.bifurcation import draw_bifurcation
+
+        out = as_output(out, "bifurcation", {"sweep": self.plan.identity()})
+        written = [out.write_csv("poincare.csv", self.poincare_columns()),
+                   out.write_csv("motion.csv", self.motion_columns()),
+                   out.write_json("regimes.json", self.regimes()),
+                   out.write_text("regimes.txt", self.summary())]
+        if self.problem is not None:
+            written.append(out.write_text("config.toml", self.problem.to_toml()))
+        written.append(out.write_netcdf("bifurcation.nc", bifurcation_dataset(
+            self, attrs={**self.attrs(), **(attrs or {})})))
+        if self.hb is not None:
+            written.append(out.write_csv("hb.csv", dict(self.hb)))
+        fig = self.figure_settings()
+        cols = self.poincare_columns()
+        written += schedule(out, figures, "bifurcation.png", draw_bifurcation, cols["param"],
+                            cols["q"], [p.motion.motion for p in self.points],
+                            x_label=fig["x_label"], q_label=fig["q_label"],
+                            dte_scale=fig["dte_scale"], title=fig["title"], hb=self.hb)()
+        return written
+
+    def report(self) -> list[str]:
+        """The lines ``geardyn bifurcation`` prints."""
+        plan, counts = self.plan, self.counts()
+        return [f"bifurcation: {plan.name} from {plan.values[0]:g} to {plan.values[-1]:g} "
+                f"({len(plan.values)} values, {plan.mode}, {plan.runs} run(s)): "
+                + ", ".join(f"{n} {m}" for m, n in counts.items()),
+                self.summary().rstrip()]
+
 
 def _label(m: Motion) -> str:
     return m.label
@@ -601,23 +549,74 @@ def merge_ranges(values: Sequence[float], labels: Sequence[str], name: str
 
 
 def run_sweep(plan: SweepPlan, *, executor: Any = None, store: Any = None,
-              progress: Any = None, on_chunk: Any = None) -> BifurcationResult:
+              progress: Any = None, on_chunk: Any = None, problem: Any = None,
+              hb: bool = False) -> BifurcationResult:
     """Run every chunk of ``plan`` (skipping those ``store`` holds) and collect the result.
 
     ``executor``: a :mod:`geardyn.sweeps.executor` executor (default: in this process);
-    ``store``: a :class:`~geardyn.sweeps.store.ChunkStore` (default: in memory).
+    ``store``: a :class:`~geardyn.sweeps.store.ChunkStore` (default: in memory);
+    ``progress``: a :class:`~geardyn.sweeps.progress.Progress`; ``on_chunk(key, computed)``
+    after each chunk; ``problem``: the resolved problem (titles, provenance and the ``hb``
+    overlay: the period-1 harmonic-balance branch over the range, :func:`hb_overlay`). An
+    interruption or a lost cluster returns the finished points with that status.
     """
-    from geardyn.sweeps.executor import SerialExecutor
-    from geardyn.sweeps.runner import MemoryStore, run_tasks
+    import time
 
-    results = run_tasks(plan.tasks(), compute_chunk, executor=executor or SerialExecutor(),
-                        store=store if store is not None else MemoryStore(),
-                        encode=encode_points, decode=decode_points,
-                        successors=plan.successors, total=plan.n_chunks(), progress=progress,
-                        on_chunk=on_chunk)
-    points = [p for chunk in results.values() for p in chunk]
+    from geardyn.sweeps.executor import SerialExecutor
+    from geardyn.sweeps.runner import MemoryStore
+    from geardyn.sweeps.runner import run_sweep as run
+
+    t0 = time.perf_counter()
+    outcome = run(plan.tasks(), compute_chunk, executor=executor or SerialExecutor(),
+                  store=store if store is not None else MemoryStore(), encode=encode_points,
+                  decode=decode_points, successors=plan.successors, total=plan.n_chunks(),
+                  progress=progress, on_chunk=on_chunk)
+    points = [p for chunk in outcome.results.values() for p in chunk]
     points.sort(key=lambda p: (p.index, p.run))
-    return BifurcationResult(plan, tuple(points))
+    overlay = None
+    if hb and outcome.success:
+        if problem is None:
+            raise ConfigError("hb: the overlay needs the problem (its harmonics and solver)")
+        overlay = hb_overlay(problem, plan)
+    return BifurcationResult(plan, tuple(points), problem, overlay, outcome.status,
+                             outcome.message, time.perf_counter() - t0, outcome.computed,
+                             outcome.signal)
+
+
+def hb_overlay(problem: Any, plan: SweepPlan) -> dict[str, list]:
+    """The period-1 HB branch over the sweep's range: ``param, q, stable`` (q at tau = 0,
+    the phase of the Poincare section), by continuation in omega or in the swept parameter."""
+    from geardyn.continuation.frc import default_options, frequency_response, parameter_response
+
+    spec, values = plan.spec, plan.values
+    lo, hi = min(values), max(values)
+    if lo == hi:
+        raise ConfigError("hb: the overlay needs a range (the first value differs from the "
+                          "last)")
+    basis, hbo = problem.basis(), problem.hb_options()
+    sys_lo, W_lo = spec.build(lo)
+    _, W_hi = spec.build(hi)
+    try:
+        if spec.name == "omega":  # W is proportional to omega
+            branch = frequency_response(sys_lo, W_lo, W_hi, basis, hb_options=hbo,
+                                        options=default_options(W_lo, W_hi,
+                                                                tol=max(hbo.tol, 1e-10)))
+            x = [lo + (p.lam - W_lo) * (hi - lo) / (W_hi - W_lo) for p in branch.points]
+        else:
+            if W_lo != W_hi:
+                raise ConfigError(f"hb: the range of {spec.name} changes the base frequency "
+                                  f"(torque fluctuation on/off); keep both ends on one side of "
+                                  f"0")
+            branch = parameter_response(lambda v: spec.build(v)[0], spec.name, W_lo, lo, hi,
+                                        basis, hb_options=hbo,
+                                        options=default_options(lo, hi, tol=max(hbo.tol, 1e-10)))
+            x = [p.lam for p in branch.points]
+    except ArithmeticError as exc:
+        raise NumericalError(f"hb overlay: continuation failed: {type(exc).__name__}: "
+                             f"{exc}") from exc
+    tau0 = np.zeros(1)
+    q = [float(p.solution.q(tau0, 0)[0]) for p in branch.points]
+    return {"param": x, "q": q, "stable": [int(bool(v)) for v in branch.stable()]}
 
 
 def bifurcation(
@@ -638,17 +637,22 @@ def bifurcation(
     client: Any = None,
     executor: Any = None,
     out: str | Path | None = None,
-    progress: bool | None = False,
+    store: Any = None,
+    hb: bool = False,
+    progress: Any = False,
+    on_chunk: Any = None,
 ) -> BifurcationResult:
     """Poincare bifurcation diagram of ``target`` against ``param`` over ``values``.
 
     ``target``: a :class:`GearPair` (``param`` a field name or ``omega``; ``omega`` the fixed
     ``w1/w0`` otherwise), a :class:`System` (``param="omega"``: ``values`` are ``W``) or a
-    resolved :class:`~geardyn.io.config.Problem`. Executors: ``jobs`` local processes
-    (``1``, the default here: this process; ``None``: every core), a Dask ``scheduler``
-    address or ``client``, or an explicit ``executor``. ``out``: a folder whose ``chunks/``
-    keeps every finished chunk (a rerun with the same arguments resumes). See
-    :class:`SweepPlan` for the rest.
+    resolved :class:`~geardyn.io.config.Problem` (then ``param`` may be a config key path,
+    and ``hb=True`` overlays the harmonic-balance branch). Executors: ``jobs`` local
+    processes (``1``, the default here: this process; ``None``: every core), a Dask
+    ``scheduler`` address or ``client``, or an explicit ``executor``. ``out``: a folder whose
+    ``chunks/`` keeps every finished chunk (a rerun with the same arguments resumes), or an
+    explicit chunk ``store``. ``progress``: ``True`` for a bar on a terminal, or a
+    :class:`~geardyn.sweeps.progress.Progress`. See :class:`SweepPlan` for the rest.
 
     Local worker processes start by ``forkserver`` (``spawn``), which re-imports the main
     module: in a script, call this under ``if __name__ == "__main__":`` when ``jobs != 1``.
@@ -657,94 +661,45 @@ def bifurcation(
     from geardyn.sweeps.progress import Progress
 
     spec = parameter(target, param, omega)
+    problem = target if hasattr(target, "document") else None
     plan = SweepPlan(spec, tuple(values), mode=mode, runs=runs, seed=seed, spread=spread,
                      settings=settings or RecordSettings(),
                      classify=classify_options or ClassifyOptions(),
                      values_per_chunk=values_per_chunk)
     ex = make_executor(jobs=jobs, scheduler=scheduler, client=client, executor=executor)
-    store = None
-    if out is not None:
+    if out is not None and store is None:
         from geardyn.io.store import fingerprint
         from geardyn.sweeps.store import ChunkStore
 
         store = ChunkStore(out, fingerprint({"bifurcation": plan.identity()}))
     try:
-        with Progress(plan.n_chunks(), f"bifurcation {plan.name}", enabled=progress) as bar:
-            return run_sweep(plan, executor=ex, store=store, progress=bar)
+        if isinstance(progress, Progress):
+            return run_sweep(plan, executor=ex, store=store, progress=progress,
+                             on_chunk=on_chunk, problem=problem, hb=hb)
+        with Progress(plan.n_chunks(), f"bifurcation {plan.name}",
+                      enabled=bool(progress) if progress is not None else None) as bar:
+            return run_sweep(plan, executor=ex, store=store, progress=bar, on_chunk=on_chunk,
+                             problem=problem, hb=hb)
     finally:
         if ex is not executor:
             ex.close()
 
 
-# ---- figure and dataset ----------------------------------------------------------------------
-
-
-def bifurcation_figure(result: BifurcationResult, *, q_label: str | None = None,
-                       dte_scale: float | None = None, title: str | None = None,
-                       hb: Mapping[str, Sequence[float]] | None = None) -> Any:
-    """Poincare ``q`` against the parameter, coloured by motion class (seed Figs. 5a-7a);
-    ``hb`` (``param, q, stable``) overlays a harmonic balance branch."""
-    cols = result.poincare_columns()
-    return draw_bifurcation(cols["param"], cols["q"], [p.motion.motion for p in result.points],
-                            x_label=result.plan.spec.label, q_label=q_label,
-                            dte_scale=dte_scale, title=title, hb=hb)
-
-
-def draw_bifurcation(param: Sequence[float], q: Sequence[float], motions: Sequence[str], *,
-                     x_label: str, q_label: str | None = None, dte_scale: float | None = None,
-                     title: str | None = None,
-                     hb: Mapping[str, Sequence[float]] | None = None) -> Any:
-    """The figure of :func:`bifurcation_figure` from plain data (what ``poincare.csv`` and
-    ``motion.csv`` hold): ``param``, ``q`` per Poincare point and ``motions`` per
-    (value, run), each with ``len(q) / len(motions)`` consecutive points."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 5.0), layout="constrained")
-    ax = fig.subplots()
-    param, q = np.asarray(param, dtype=float), np.asarray(q, dtype=float)
-    P = q.size // max(1, len(motions))
-    per_point = np.array(list(motions), dtype=object)
-    motion_of = np.repeat(per_point, P)
-    for motion in MOTIONS:
-        sel = motion_of == motion
-        n = int(np.sum(per_point == motion))
-        if np.any(sel):
-            ax.scatter(param[sel], q[sel], s=1.5, lw=0, c=MOTION_COLORS[motion],
-                       label=f"{motion} ({n})", rasterized=True)
-    if hb is not None and len(hb["param"]):
-        hx, hq = np.asarray(hb["param"], float), np.asarray(hb["q"], float)
-        st = np.asarray(hb["stable"], float) > 0.5
-        for flag, style, label in ((True, "-", "HB period-1, stable"),
-                                   (False, "--", "HB period-1, unstable")):
-            y = np.where(st == flag, hq, np.nan)  # gaps where the other class holds
-            if np.any(np.isfinite(y)):
-                ax.plot(hx, y, style, color="black", lw=1.0, label=label)
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(q_label or "q at tau = k T (Poincare section) [dimensionless]")
-    ax.grid(True, alpha=0.3)
-    if ax.collections or ax.lines:
-        ax.legend(loc="best", fontsize="small", markerscale=5)
-    if dte_scale is not None:
-        sec = ax.secondary_yaxis("right", functions=(lambda q: q * dte_scale,
-                                                     lambda d: d / dte_scale))
-        sec.set_ylabel("dte = bc q [m]")
-    if title:
-        ax.set_title(title, fontsize="medium")
-    return fig
+# ---- dataset ------------------------------------------------------------------------------
 
 
 def bifurcation_dataset(result: BifurcationResult, *, attrs: Mapping[str, Any] | None = None
                         ) -> Any:
-    """:class:`xarray.Dataset` of every point and classification (``bifurcation.nc``).
+    """The dataset (:mod:`geardyn.io.netcdf3`) of every point and classification
+    (``bifurcation.nc``; ``BifurcationResult.to_dataset()`` as xarray).
 
     Dimensions ``param`` (the values, in output order), ``run`` and ``point`` (recorded
     periods). Motion and impact are integer codes with CF ``flag_values``/``flag_meanings``;
     ``period`` is 0 where the motion is not periodic. ``attrs`` (every model parameter and
     option, as JSON strings) are added to the sweep's own.
     """
-    import xarray as xr
-
     from geardyn.harmonic.solution import REGIMES
+    from geardyn.io import netcdf3
     from geardyn.io.store import nc_attrs
 
     plan = result.plan
@@ -775,7 +730,7 @@ def bifurcation_dataset(result: BifurcationResult, *, attrs: Mapping[str, Any] |
     impact_flags = {"flag_values": np.arange(len(REGIMES), dtype=np.int8),
                     "flag_meanings": " ".join(REGIMES)}
     dims, dims3 = ("param", "run"), ("param", "run", "point")
-    ds = xr.Dataset(
+    return netcdf3.dataset(
         {
             "q": (dims3, q, {"long_name": "Poincare q of the first element at tau = k T",
                              "units": "dimensionless"}),
@@ -803,10 +758,9 @@ def bifurcation_dataset(result: BifurcationResult, *, attrs: Mapping[str, Any] |
                         "sweep": plan.identity(), "regimes": result.regimes(),
                         **(attrs or {})}),
     )
-    return ds
 
 
 __all__ = ["MODES", "BifurcationResult", "ChunkTask", "GearParameter", "PointResult",
-           "SweepPlan", "SystemParameter", "bifurcation", "bifurcation_dataset",
-           "bifurcation_figure", "compute_chunk", "draw_bifurcation", "initial_state",
-           "merge_ranges", "parameter", "run_sweep", "state_scales"]
+           "SweepPlan", "SystemParameter", "bifurcation", "bifurcation_dataset", "compute_chunk",
+           "hb_overlay", "initial_state", "merge_ranges", "parameter", "run_sweep",
+           "state_scales"]

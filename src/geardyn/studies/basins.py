@@ -5,7 +5,7 @@ first, ``x1``, by default) takes the grid values ``x0`` (columns) and its veloci
 ``v0`` (rows); every other DOF starts at the static equilibrium at rest. For the 2-DOF gear
 pair that varies ``x1 = rb1 theta1 / bc`` and ``x1'`` with gear 2 at equilibrium, i.e. the
 mesh coordinate ``q = x1 - x2`` and the shaft deflection together. The default ranges are the
-static equilibrium +- 3 ``sx`` and 0 +- 3 ``sv`` (:func:`~geardyn.analysis.bifurcation.
+static equilibrium +- 3 ``sx`` and 0 +- 3 ``sv`` (:func:`~geardyn.studies.bifurcation.
 state_scales`: ``sx`` the half gap, ``sv = sx max(W, highest natural frequency)``).
 
 Each cell is integrated past its transient and classified like a bifurcation point
@@ -35,15 +35,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from geardyn.analysis.bifurcation import state_scales
 from geardyn.analysis.classify import ClassifyOptions, Motion, classify, motion_scale
 from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
 from geardyn.errors import NumericalError, require
 from geardyn.model.system import System
+from geardyn.status import Outcome, Status
+from geardyn.studies.bifurcation import state_scales
 
 #: Newmark steps aimed at per chunk of rows (~0.3 s on one core)
 CHUNK_STEPS = 20_000_000
@@ -179,7 +181,7 @@ def compute_rows(chunk: BasinChunk) -> list[Cell]:
 
 
 def encode_cells(cells: Sequence[Cell]) -> tuple[dict[str, np.ndarray], dict]:
-    from geardyn.analysis.bifurcation import PointResult, encode_points
+    from geardyn.studies.bifurcation import PointResult, encode_points
 
     pts = [PointResult(index=c.row, value=float(c.col), run=0, W=0.0, q=c.q, dq=c.dq,
                        x_final=c.x_final, v_final=c.v_final, motion=c.motion, steps=0,
@@ -193,7 +195,7 @@ def encode_cells(cells: Sequence[Cell]) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def decode_cells(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> list[Cell]:
-    from geardyn.analysis.bifurcation import decode_points
+    from geardyn.studies.bifurcation import decode_points
 
     pts = decode_points(arrays, meta)
     return [Cell(row=p.index, col=int(arrays["col"][k]), q=p.q, dq=p.dq,
@@ -323,8 +325,9 @@ def hb_solutions(plan: BasinPlan, attractors: Sequence[Attractor], cells: Sequen
                  hb_options: Any = None) -> list[HBMarker]:
     """Harmonic-balance solutions from the static start and from each periodic attractor
     (module docstring); duplicates (same Poincare points within ``match_tol``) dropped."""
+    from geardyn.continuation.start import solve_periodic
     from geardyn.harmonic.basis import HarmonicBasis
-    from geardyn.harmonic.newton import default_basis, solve_periodic
+    from geardyn.harmonic.newton import default_basis
     from geardyn.integrate import simulate
     from geardyn.stability.floquet import floquet
 
@@ -378,15 +381,111 @@ def _same_marker(a: HBMarker, b: HBMarker, plan: BasinPlan) -> bool:
 
 
 @dataclass(frozen=True)
-class BasinResult:
+class BasinResult(Outcome):
     """The grid's attractor ids (``rows x cols``: row = velocity, column = displacement),
-    the attractors, the cells and the harmonic-balance markers."""
+    the attractors, the cells and the harmonic-balance markers. ``problem`` (when run on one)
+    gives titles and provenance, ``omega`` the user's frequency. An interrupted sweep, or one
+    whose cluster was lost, has that ``status`` and no attractors (its chunks are saved)."""
 
     plan: BasinPlan
     ids: np.ndarray
     attractors: tuple[Attractor, ...]
     cells: tuple[Cell, ...]
     hb: tuple[HBMarker, ...] = ()
+    problem: Any = None
+    omega: float | None = None
+    status: Status = Status.SUCCESS
+    message: str = ""
+    compute_s: float = 0.0
+    computed_chunks: int | None = None
+    signal: str | None = None
+
+    def figure_settings(self) -> dict[str, Any]:
+        """Axis labels and title of ``basins.png``."""
+        problem, plan = self.problem, self.plan
+        dof = plan.dof + 1
+        gear = problem is not None and problem.is_gear_pair
+        name = "rb1 theta1 / bc" if gear and dof == 1 else (
+            "rb2 theta2 / bc" if gear and dof == 2 else f"x{dof}")
+        s = plan.settings
+        head = ("system" if problem is None else f"preset {problem.preset}" if problem.preset
+                else problem.model)
+        omega = self.omega if self.omega is not None else plan.W
+        title = (f"{head}: basins at omega = {omega:g} (W = {plan.W:.6g}); {s.transient} + "
+                 f"{s.record} periods")
+        return {"x_label": f"x{dof}(0) = {name} at tau = 0 [dimensionless]" if gear else None,
+                "v_label": f"x{dof}'(0) = d x{dof}/d tau at tau = 0 [dimensionless]",
+                "title": title}
+
+    def attrs(self) -> dict[str, Any]:
+        from geardyn import __version__
+
+        out: dict[str, Any] = {"omega": self.omega, "geardyn_version": __version__,
+                               "hb": bool(self.hb) or None, "match_tol": self.plan.match_tol,
+                               "figure": self.figure_settings(), "status": self.status.value}
+        if self.problem is not None:
+            out.update(parameters=self.problem.parameters(),
+                       solver=self.problem.solver_settings(),
+                       config_toml=self.problem.to_toml())
+        return out
+
+    def to_dataset(self) -> Any:
+        """The basins as an :class:`xarray.Dataset` (what ``basins.nc`` holds)."""
+        return basins_dataset(self, attrs=self.attrs()).to_xarray()
+
+    def figure(self) -> Any:
+        """``basins.png`` as a matplotlib figure."""
+        from geardyn.plots.basins import draw_basins
+
+        plan = self.plan
+        return draw_basins(self.ids, plan.x_values, plan.v_values,
+                           x_eq=plan.x_eq[plan.dof], dof=plan.dof,  # type: ignore[index]
+                           attractors=[(a.id, a.label, a.cells, a.x, a.v)
+                                       for a in self.attractors],
+                           hb=[(m.x, m.v, m.stable) for m in self.hb], **self.figure_settings())
+
+    def write(self, out: Any, *, figures: Any = None, attrs: dict | None = None
+              ) -> list[Path]:
+        """Write ``basins.csv``, ``attractors.json``, ``config.toml``, ``basins.nc`` and
+        ``basins.png`` into ``out`` (a path or an :class:`~geardyn.io.store.OutputFolder`)."""
+        from geardyn.io.store import as_output
+        from geardyn.plots import schedule
+        from geardyn.plots.basins import draw_basins
+
+        out = as_output(out, "basins", {"basins": self.plan.identity()})
+        summary = {"omega": self.omega, **self.summary()}
+        if self.problem is not None:
+            summary["omega_meaning"] = self.problem.omega_meaning()
+        written = [out.write_csv("basins.csv", self.columns()),
+                   out.write_json("attractors.json", summary)]
+        if self.problem is not None:
+            written.append(out.write_text("config.toml", self.problem.to_toml()))
+        written.append(out.write_netcdf("basins.nc", basins_dataset(
+            self, attrs={**self.attrs(), **(attrs or {})})))
+        plan = self.plan
+        written += schedule(
+            out, figures, "basins.png", draw_basins, self.ids, plan.x_values, plan.v_values,
+            x_eq=plan.x_eq[plan.dof], dof=plan.dof,  # type: ignore[index]
+            attractors=[(a.id, a.label, a.cells, a.x, a.v) for a in self.attractors],
+            hb=[(m.x, m.v, m.stable) for m in self.hb], **self.figure_settings())()
+        return written
+
+    def report(self) -> list[str]:
+        """The lines ``geardyn basins`` prints."""
+        plan = self.plan
+        omega = self.omega if self.omega is not None else plan.W
+        lines = [f"basins: omega = {omega:g} (W = {plan.W:.6g}), grid {len(plan.x_values)} x "
+                 f"{len(plan.v_values)} over x{plan.dof + 1} in [{plan.x_values[0]:g}, "
+                 f"{plan.x_values[-1]:g}], x{plan.dof + 1}' in [{plan.v_values[0]:g}, "
+                 f"{plan.v_values[-1]:g}]"]
+        for a in self.attractors:
+            lines.append(f"  A{a.id}: {a.label}, {100 * a.cells / self.ids.size:.1f}% of the "
+                         f"grid, lambda = {a.lyapunov:.4g}/tau, {a.impact}")
+        for m in self.hb:
+            lines.append(f"  HB ({m.start}): period {m.period}, "
+                         f"{'stable' if m.stable else 'unstable'} (|mu| = "
+                         f"{m.max_multiplier:.4g}), x = {np.round(m.x, 6).tolist()}")
+        return lines
 
     def columns(self) -> dict[str, list]:
         """``basins.csv``: ``x0, v0, attractor, motion, period`` then ``dx0, row, col,
@@ -421,21 +520,32 @@ class BasinResult:
 
 def run_basins(plan: BasinPlan, *, executor: Any = None, store: Any = None,
                progress: Any = None, on_chunk: Any = None, hb: bool = True,
-               n_harmonics: int | None = None, hb_options: Any = None) -> BasinResult:
+               n_harmonics: int | None = None, hb_options: Any = None, problem: Any = None,
+               omega: float | None = None) -> BasinResult:
     """Compute every row chunk (skipping stored ones), identify attractors, solve the HB
-    markers (``hb``)."""
-    from geardyn.sweeps.executor import SerialExecutor
-    from geardyn.sweeps.runner import MemoryStore, run_tasks
+    markers (``hb``). An interruption or a lost cluster returns that status (the finished
+    chunks are in ``store``; a rerun resumes)."""
+    import time
 
-    results = run_tasks(plan.tasks(), compute_rows, executor=executor or SerialExecutor(),
+    from geardyn.sweeps.executor import SerialExecutor
+    from geardyn.sweeps.runner import MemoryStore, run_sweep
+
+    t0 = time.perf_counter()
+    outcome = run_sweep(plan.tasks(), compute_rows, executor=executor or SerialExecutor(),
                         store=store if store is not None else MemoryStore(),
                         encode=encode_cells, decode=decode_cells, progress=progress,
-                        on_chunk=on_chunk)
-    cells = [c for chunk in results.values() for c in chunk]
+                        on_chunk=on_chunk, total=len(plan.tasks()))
+    cells = [c for chunk in outcome.results.values() for c in chunk]
+    if not outcome.success:
+        return BasinResult(plan, np.zeros(plan.shape, dtype=np.int64), (), tuple(cells),
+                           (), problem, omega, outcome.status, outcome.message,
+                           time.perf_counter() - t0, outcome.computed, outcome.signal)
     ids, attractors = identify_attractors(cells, plan.shape, plan.match_tol, plan.cloud_tol)
     markers = hb_solutions(plan, attractors, cells, n_harmonics, hb_options=hb_options) \
         if hb else []
-    return BasinResult(plan, ids, tuple(attractors), tuple(cells), tuple(markers))
+    return BasinResult(plan, ids, tuple(attractors), tuple(cells), tuple(markers), problem,
+                       omega, Status.SUCCESS, outcome.message, time.perf_counter() - t0,
+                       outcome.computed)
 
 
 def default_ranges(system: System, W: float, dof: int = 0, half_width: float = 3.0
@@ -459,7 +569,7 @@ def basins(system: System, W: float, *, grid: tuple[int, int] = (41, 41),
 
     ``grid = (n_x, n_v)`` points over ``x_range`` (absolute values of DOF ``dof``, 0-based)
     and ``v_range`` (its velocity); defaults :func:`default_ranges`. Executors and ``out``
-    as in :func:`geardyn.analysis.bifurcation.bifurcation`.
+    as in :func:`geardyn.studies.bifurcation.bifurcation`.
     """
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.progress import Progress
@@ -486,78 +596,11 @@ def basins(system: System, W: float, *, grid: tuple[int, int] = (41, 41),
             ex.close()
 
 
-def basins_figure(result: BasinResult, *, x_label: str | None = None,
-                  v_label: str | None = None, title: str | None = None) -> Any:
-    """Coloured map of the attractor ids with the harmonic-balance solutions on top."""
-    plan = result.plan
-    return draw_basins(result.ids, plan.x_values, plan.v_values,
-                       x_eq=plan.x_eq[plan.dof], dof=plan.dof,  # type: ignore[index]
-                       attractors=[(a.id, a.label, a.cells, a.x, a.v) for a in result.attractors],
-                       hb=[(m.x, m.v, m.stable) for m in result.hb],
-                       x_label=x_label, v_label=v_label, title=title)
-
-
-def draw_basins(ids: np.ndarray, x_values: Sequence[float], v_values: Sequence[float], *,
-                x_eq: float, dof: int, attractors: Sequence[tuple], hb: Sequence[tuple],
-                x_label: str | None = None, v_label: str | None = None,
-                title: str | None = None) -> Any:
-    """The figure of :func:`basins_figure` from plain data (what ``basins.csv``,
-    ``basins.nc`` and ``attractors.json`` hold): the id grid, the grid values, the varied
-    DOF's equilibrium ``x_eq``, the attractors ``(id, label, cells, x, v)`` and the HB
-    markers ``(x, v, stable)``."""
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
-
-    fig = Figure(figsize=(7.5, 6.0), layout="constrained")
-    ax = fig.subplots()
-    ids = np.asarray(ids)
-    n = max(1, len(attractors))
-    base = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
-            "tab:pink", "tab:gray", "tab:olive", "tab:cyan"]
-    colors = [base[k % len(base)] for k in range(n)]
-    cmap = ListedColormap(colors)
-    norm = BoundaryNorm(np.arange(0.5, n + 1.5), n)
-    xs, vs = np.array(x_values, dtype=float), np.array(v_values, dtype=float)
-
-    def edges(a: np.ndarray) -> tuple[float, float]:
-        h = (a[-1] - a[0]) / (2 * max(1, a.size - 1)) if a.size > 1 else 0.5
-        return float(a[0] - h), float(a[-1] + h)
-
-    ax.imshow(ids, origin="lower", cmap=cmap, norm=norm, aspect="auto",
-              extent=(*edges(xs), *edges(vs)), interpolation="nearest")
-    handles = [Patch(color=colors[aid - 1], label=f"A{aid}: {label} "
-                     f"({100 * cells / ids.size:.0f}%)")
-               for aid, label, cells, _, _ in attractors]
-    for aid, _, _, x, v in attractors:  # the attractors themselves, in the same coordinates
-        ax.plot(np.asarray(x, dtype=float), np.asarray(v, dtype=float), "o", ms=3,
-                mfc=colors[aid - 1], mec="k", mew=0.4)
-    for x, v, stable in hb:
-        style = dict(marker="*", ms=11, ls="none", mec="k", mew=0.8)
-        ax.plot(np.asarray(x, dtype=float), np.asarray(v, dtype=float),
-                mfc="w" if not stable else "k", **style)
-    from matplotlib.lines import Line2D
-
-    for stable, face, text in ((True, "k", "HB, stable"), (False, "w", "HB, unstable")):
-        if any(bool(m[2]) == stable for m in hb):
-            handles.append(Line2D([], [], marker="*", ls="none", mfc=face, mec="k", ms=10,
-                                  label=text))
-    ax.plot([float(x_eq)], [0.0], "+", color="k", ms=10, mew=1.5)
-    handles.append(Line2D([], [], marker="+", ls="none", color="k", ms=10, mew=1.5,
-                          label="static equilibrium, at rest"))
-    ax.set_xlabel(x_label or f"x{dof + 1}(0) [dimensionless]")
-    ax.set_ylabel(v_label or f"x{dof + 1}'(0) [dimensionless]")
-    ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.85)
-    if title:
-        ax.set_title(title, fontsize="medium")
-    return fig
-
-
 def basins_dataset(result: BasinResult, *, attrs: Mapping[str, Any] | None = None) -> Any:
-    """:class:`xarray.Dataset`: attractor id, motion code, period, Lyapunov exponent per cell."""
-    import xarray as xr
-
+    """The dataset (:mod:`geardyn.io.netcdf3`; ``BasinResult.to_dataset()`` as xarray):
+    attractor id, motion code, period, Lyapunov exponent per cell."""
     from geardyn.analysis.classify import MOTIONS
+    from geardyn.io import netcdf3
     from geardyn.io.store import nc_attrs
 
     plan = result.plan
@@ -571,7 +614,7 @@ def basins_dataset(result: BasinResult, *, attrs: Mapping[str, Any] | None = Non
         lam[c.row, c.col] = c.motion.lyapunov
     flags = {"flag_values": np.arange(len(MOTIONS), dtype=np.int8),
              "flag_meanings": " ".join(m.replace("-", "_") for m in MOTIONS)}
-    return xr.Dataset(
+    return netcdf3.dataset(
         {"attractor": (("v0", "x0"), result.ids.astype(np.int32),
                        {"long_name": "attractor id (1-based, see attrs.attractors)"}),
          "motion": (("v0", "x0"), motion, {"long_name": "motion class", **flags}),
@@ -588,5 +631,5 @@ def basins_dataset(result: BasinResult, *, attrs: Mapping[str, Any] | None = Non
 
 
 __all__ = ["Attractor", "BasinPlan", "BasinResult", "Cell", "HBMarker", "basins",
-           "basins_dataset", "basins_figure", "draw_basins", "default_ranges", "hb_solutions",
+           "basins_dataset", "default_ranges", "hb_solutions",
            "identify_attractors", "run_basins", "same_attractor"]

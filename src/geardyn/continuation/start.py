@@ -1,0 +1,80 @@
+"""How a periodic solution starts from nothing: Newton from the static state, and when that
+fails, the excitation homotopy.
+
+The homotopy grows every time-varying excitation from zero (the static problem, whose
+solution is the static equilibrium) to its full value by pseudo-arclength continuation in
+the excitation factor. It belongs here, not in :mod:`geardyn.harmonic`: it is a continuation,
+and a residual never knows its driver. :func:`solve_periodic` is the public cold start
+(``geardyn.solve_periodic``): :func:`geardyn.harmonic.newton.solve_periodic` with the
+homotopy as its fallback when ``HBOptions.homotopy`` is set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geardyn.continuation.driver import Continuation
+from geardyn.continuation.problem import ParameterProblem
+from geardyn.continuation.types import ContinuationOptions
+from geardyn.errors import ConvergenceError
+from geardyn.harmonic import newton
+from geardyn.harmonic.basis import HarmonicBasis
+from geardyn.harmonic.newton import HBOptions, NewtonResult
+from geardyn.harmonic.solution import PeriodicSolution
+from geardyn.model.system import System
+from geardyn.status import Status
+
+
+def excitation_homotopy(system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray,
+                        options: HBOptions) -> NewtonResult | None:
+    """Grow the excitation from 0 (static state) to 1 by pseudo-arclength continuation.
+
+    The fallback when Newton from the static state fails (strong contact loss, grazing):
+    natural-parameter steps would stall at the folds that grazing creates, arclength steps
+    go round them. Returns ``None`` if the path does not reach the full excitation.
+    """
+    problem = ParameterProblem(system.scaled_excitation, omega, basis, options.method,
+                               options.aft_samples)
+    copt = ContinuationOptions(lam_min=-0.5, lam_max=1.0, ds=0.05, ds_max=0.2, ds_min=1e-6,
+                               max_points=400, tol=options.tol, locate_events=False)
+    cont = Continuation(problem, A0, 0.0, copt, stability=None, n_dof=system.n_dof)
+    try:
+        points = cont.run()
+    except ConvergenceError:
+        return None
+    last = points[-1]
+    if last.lam != 1.0:
+        return None
+    return NewtonResult(last.A, True, sum(p.iterations for p in points), last.solution.residual,
+                        (last.solution.residual,),
+                        f"converged (excitation homotopy, {len(points)} steps)", Status.SUCCESS)
+
+
+def solve_periodic(
+    system: System,
+    omega: float,
+    basis: HarmonicBasis | int | None = None,
+    options: HBOptions | None = None,
+    initial: np.ndarray | PeriodicSolution | None = None,
+    *,
+    raise_on_failure: bool = True,
+) -> PeriodicSolution:
+    """Periodic steady state of ``system`` at base frequency ``W = omega`` by IHBM (seed
+    Eq. 11-18), from the static equilibrium (or ``initial``), with the excitation homotopy
+    as the fallback of a cold start (``options.homotopy``, default on).
+
+    The arguments are those of :func:`geardyn.harmonic.newton.solve_periodic`: ``basis`` a
+    :class:`HarmonicBasis` or a harmonic count (default
+    :func:`~geardyn.harmonic.basis.default_harmonics`), ``initial`` coefficients, a previous
+    solution or a shooting orbit. A solve that does not converge raises
+    :class:`~geardyn.errors.ConvergenceError` with its residual, or with
+    ``raise_on_failure=False`` returns the solution with ``success`` false and a ``message``
+    that says what to try.
+    """
+    options = options or HBOptions()
+    return newton.solve_periodic(system, omega, basis, options, initial,
+                                 raise_on_failure=raise_on_failure,
+                                 fallback=excitation_homotopy if options.homotopy else None)
+
+
+__all__ = ["excitation_homotopy", "solve_periodic"]

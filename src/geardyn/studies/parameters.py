@@ -1,0 +1,227 @@
+"""The parameter a study varies: a gear parameter (SI units), ``omega``, or a key path of a
+generic system's config (``system.forcing[2].cos``), and the systems it builds.
+
+One abstraction for every study that varies something: bifurcation diagrams sweep it,
+amplitude-frequency studies continue in it (``frc --param``) or draw one curve per value
+(``frc --family``), two-parameter maps span it. ``build(value)`` gives ``(System, W)``;
+:func:`variant` gives the system (and its ``omega <-> W`` map) with several values set.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from geardyn.errors import ConfigError, require
+from geardyn.model.system import System
+
+
+@dataclass(frozen=True)
+class GearParameter:
+    """A :class:`~geardyn.model.params.GearPair` field (SI units) or ``omega`` (``w1/w0``).
+
+    ``omega`` is the fixed rotational frequency when another field is swept.
+    """
+
+    pair: Any  # GearPair
+    name: str
+    omega: float | None = None
+
+    def __post_init__(self) -> None:
+        from geardyn.model.params import PARAMETERS
+
+        name = self.name.removeprefix("gear.")
+        object.__setattr__(self, "name", name)
+        if name != "omega" and name not in PARAMETERS:
+            raise ConfigError(f"--param: {name!r} is not a gear parameter (known: omega, "
+                              f"{', '.join(PARAMETERS)})")
+        if name != "omega":
+            _fixed_omega(self.omega, name)
+
+    def build(self, value: float) -> tuple[System, float]:
+        """``(system, W)`` at ``value``."""
+        if self.name == "omega":
+            require(math.isfinite(value) and value > 0, "omega", "a finite number > 0", value)
+            gs = self.pair.to_system()
+            return gs.system, gs.base_frequency(float(value))
+        gs = self.pair.replace(**{self.name: _typed(self.name, value)}).to_system()
+        return gs.system, gs.base_frequency(float(self.omega))
+
+    @property
+    def unit(self) -> str:
+        from geardyn.model.params import PARAMETERS
+
+        if self.name == "omega":
+            return "dimensionless"
+        return PARAMETERS[self.name][0].replace("-", "count")
+
+    @property
+    def label(self) -> str:
+        if self.name == "omega":
+            return "omega = w1/w0 [dimensionless]"
+        return f"{self.name} [{self.unit}]"
+
+    def identity(self) -> dict[str, Any]:
+        return {"kind": "gear", "name": self.name, "omega": self.omega,
+                "gear": self.pair.as_dict()}
+
+
+@dataclass(frozen=True)
+class SystemParameter:
+    """The base frequency ``W`` (``name = "omega"``) of a generic :class:`System`, or a config
+    key path (``system.damping[1][1]``) of the resolved config ``document`` at fixed ``W``."""
+
+    name: str
+    system: System | None = None
+    document: Mapping[str, Any] | None = None
+    omega: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.name in ("omega", "W"):
+            object.__setattr__(self, "name", "omega")
+            require(self.system is not None or self.document is not None, "system",
+                    "given to sweep omega", None)
+        else:
+            if self.document is None:
+                raise ConfigError(f"--param {self.name}: a key path needs a config document "
+                                  f"(use --config with a [system])")
+            if not self.name.startswith("system."):
+                raise ConfigError(f"--param: {self.name!r} is not omega or a key path of the "
+                                  f"[system] (e.g. system.damping[1][1])")
+            _fixed_omega(self.omega, self.name)
+
+    def _system(self, sets: Mapping[str, Any] | None = None) -> System:
+        if self.document is None:
+            return self.system  # type: ignore[return-value]
+        from geardyn.io.config import resolve
+
+        return resolve(document=self.document, sets=dict(sets or {}), source="config").system
+
+    def build(self, value: float) -> tuple[System, float]:
+        if self.name == "omega":
+            require(math.isfinite(value) and value > 0, "omega", "a finite number > 0", value)
+            return self._system(), float(value)
+        return self._system({self.name: float(value)}), float(self.omega)  # type: ignore[arg-type]
+
+    @property
+    def unit(self) -> str:
+        return "dimensionless"
+
+    @property
+    def label(self) -> str:
+        return "W [dimensionless]" if self.name == "omega" else f"{self.name} [dimensionless]"
+
+    def identity(self) -> dict[str, Any]:
+        from geardyn.io.store import to_jsonable
+
+        if self.document is not None:
+            body: Any = to_jsonable(dict(self.document))
+        else:
+            s = self.system
+            body = {"mass": s.mass, "damping": s.damping, "stiffness": s.stiffness,
+                    "backlash": [e.__dict__ for e in s.backlash],
+                    "forcing": [f.__dict__ for f in s.forcing]}
+        return {"kind": "system", "name": self.name, "omega": self.omega,
+                "system": to_jsonable(body)}
+
+
+def _fixed_omega(omega: float | None, name: str) -> None:
+    if omega is None:
+        raise ConfigError(f"--omega: required when sweeping {name} (the fixed frequency)")
+    require(math.isfinite(omega) and omega > 0, "--omega", "a finite number > 0", omega)
+
+
+def _typed(name: str, value: float) -> float | int:
+    from geardyn.model.params import PARAMETERS
+
+    if PARAMETERS[name][2] == "int>=1":
+        if not float(value).is_integer():
+            raise ConfigError(f"{name}: must be an integer (got {value!r}); sweep integer "
+                              f"parameters over integer values")
+        return int(value)
+    return float(value)
+
+
+def parameter(target: Any, name: str, omega: float | None = None) -> GearParameter | \
+        SystemParameter:
+    """The swept parameter ``name`` of ``target``: a :class:`GearPair`, a
+    :class:`GearSystem`, a :class:`System` or a :class:`~geardyn.io.config.Problem`."""
+    from geardyn.model.params import GearPair, GearSystem
+
+    if isinstance(target, GearParameter | SystemParameter):
+        return target
+    if isinstance(target, GearSystem):
+        target = target.pair
+    if isinstance(target, GearPair):
+        return GearParameter(target, name, omega)
+    if isinstance(target, System):
+        return SystemParameter(name, system=target, omega=omega)
+    gear = getattr(target, "gear", None)
+    if gear is not None:  # a resolved Problem of a gear pair
+        return GearParameter(gear.pair, name, omega)
+    system = getattr(target, "system", None)
+    if isinstance(system, System):
+        doc = getattr(target, "document", None)
+        if name in ("omega", "W"):
+            return SystemParameter("omega", system=system)
+        return SystemParameter(name, document=doc, omega=omega)
+    raise ConfigError(f"bifurcation: cannot sweep a {type(target).__name__} (give a GearPair, "
+                      f"System or Problem)")
+
+
+def is_gear_parameter(name: str) -> bool:
+    from geardyn.model.params import PARAMETERS
+
+    return name.removeprefix("gear.") in PARAMETERS
+
+
+def variant(problem: Any, values: Mapping[str, float], *, linear: bool = False
+            ) -> tuple[System, Any]:
+    """``(system, frequency map)`` of ``problem`` (a resolved
+    :class:`~geardyn.io.config.Problem`) with ``values`` set: gear parameters by name (SI
+    units) for a gear pair, config key paths (``system.damping[1][1]``) for a generic system.
+    ``linear`` removes the backlash (``b = 0``: every element always in contact)."""
+    from geardyn.model.frequency import IDENTITY
+
+    if problem.gear is not None:
+        changes = {}
+        for name, value in values.items():
+            key = name.removeprefix("gear.")
+            if not is_gear_parameter(key):
+                from geardyn.model.params import PARAMETERS
+
+                raise ConfigError(f"{name}: unknown gear parameter (known: "
+                                  f"{', '.join(PARAMETERS)})")
+            changes[key] = _typed(key, value)
+        if linear:
+            changes["b"] = 0.0
+        gs = problem.gear.pair.replace(**changes).to_system()
+        return gs.system, gs.frequency
+    if values:
+        for name in values:
+            if not name.startswith("system."):
+                raise ConfigError(f"{name}: a generic [system] takes config key paths (e.g. "
+                                  f"system.forcing[1].cos), not gear parameters")
+        from geardyn.io.config import resolve
+
+        system = resolve(document=problem.document,
+                         sets={k: float(v) for k, v in values.items()},
+                         source="config").system
+    else:
+        system = problem.system
+    return (system.with_half_gaps(0.0) if linear else system), IDENTITY
+
+
+def unit_of(problem: Any, name: str) -> str:
+    """The unit of parameter ``name`` (``dimensionless`` for omega and key paths)."""
+    if problem.gear is not None and is_gear_parameter(name):
+        from geardyn.model.params import PARAMETERS
+
+        return PARAMETERS[name.removeprefix("gear.")][0]
+    return "dimensionless"
+
+
+__all__ = ["GearParameter", "SystemParameter", "is_gear_parameter", "parameter", "unit_of",
+           "variant"]
