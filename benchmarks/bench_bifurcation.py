@@ -38,8 +38,8 @@ import time
 import numpy as np
 
 from geardyn import GearPair
-from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
 from geardyn.analysis.poincare import RecordSettings, steps_and_samples
+from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
 from geardyn.sweeps.executor import ProcessExecutor, SerialExecutor, cpu_count
 from geardyn.sweeps.store import ChunkStore
 

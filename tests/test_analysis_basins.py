@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 import geardyn as g
+from geardyn.analysis.poincare import RecordSettings
+from geardyn.errors import ConfigError
 from geardyn.studies.basins import (
     BasinPlan,
     basins,
@@ -16,8 +18,6 @@ from geardyn.studies.basins import (
     identify_attractors,
     run_basins,
 )
-from geardyn.analysis.poincare import RecordSettings
-from geardyn.errors import ConfigError
 from geardyn.sweeps.executor import ProcessExecutor
 
 SETTINGS = RecordSettings(transient=200, record=40)

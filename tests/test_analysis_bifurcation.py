@@ -8,6 +8,12 @@ import numpy as np
 import pytest
 
 import geardyn as g
+from geardyn.analysis.classify import ClassifyOptions, classify, detect_period, spectrum
+from geardyn.analysis.poincare import AttractorRecord, RecordSettings, record_attractor
+from geardyn.continuation.start import solve_periodic
+from geardyn.errors import ConfigError
+from geardyn.io.config import loads_config
+from geardyn.stability.floquet import floquet
 from geardyn.studies.bifurcation import (
     SweepPlan,
     bifurcation,
@@ -16,12 +22,6 @@ from geardyn.studies.bifurcation import (
     parameter,
     run_sweep,
 )
-from geardyn.analysis.classify import ClassifyOptions, classify, detect_period, spectrum
-from geardyn.analysis.poincare import AttractorRecord, RecordSettings, record_attractor
-from geardyn.errors import ConfigError
-from geardyn.continuation.start import solve_periodic
-from geardyn.io.config import loads_config
-from geardyn.stability.floquet import floquet
 from oscillators import OSC_TOML
 
 

@@ -166,9 +166,9 @@ def test_fuzz_vocabulary_can_succeed(argv):
 
 # ---- every subcommand -------------------------------------------------------------------------
 
-import geardyn.studies.basins as basins_module  # noqa: E402
 import geardyn.analysis.poincare as poincare_module  # noqa: E402
 import geardyn.integrate as integrate_module  # noqa: E402
+import geardyn.studies.basins as basins_module  # noqa: E402
 import geardyn.sweeps.executor as executor_module  # noqa: E402
 
 _OSC = _WORK / "osc.toml"
@@ -201,7 +201,8 @@ def cheap_everything():
     """Every fuzzed run stays small whatever the arguments ask for: at most 4 harmonics, a few
     integrated periods, a 2 x 2 basin grid, a few Newmark periods to settle, no process
     pool (the executor options are still validated by the real code)."""
-    real = (integrate_module.steady_state, integrate_module.simulate, poincare_module.RecordSettings,
+    real = (integrate_module.steady_state, integrate_module.simulate,
+            poincare_module.RecordSettings,
             basins_module.BasinPlan, executor_module.make_executor)
 
     def steady_state(*args, **kwargs):

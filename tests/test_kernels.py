@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 import geardyn as g
+from geardyn.continuation.start import solve_periodic
 from geardyn.errors import ConfigError
 from geardyn.harmonic import _kernels as kb
 from geardyn.harmonic import _kernels_np as kp
 from geardyn.harmonic import kernels
 from geardyn.harmonic.basis import HarmonicBasis
-from geardyn.continuation.start import solve_periodic
 from geardyn.harmonic.residual import HBProblem
 from geardyn.stability import floquet
 

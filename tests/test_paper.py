@@ -155,3 +155,36 @@ def test_family_claim_direction_matters():
     assert C.family_claims("F", "c0", fam([3, 2, 1], [0.2, 0.1, 0]))[0].verdict == C.REPRODUCED
     # the same curves read as e0 (the seed expects growth) -> not reproduced
     assert C.family_claims("F", "e0", fam([3, 2, 1], [0.2, 0.1, 0]))[0].verdict == C.NOT
+
+
+@pytest.mark.parametrize("settings", [PaperSettings(), PaperSettings(quick=True, jobs=1)],
+                         ids=["full", "quick"])
+def test_every_stage_calls_the_study_its_command_line_names(settings):
+    """The paper calls the studies directly; each stage's ``argv`` (shown in the report and
+    recorded in run.json) must be the command that computes the same thing."""
+    from geardyn.cli.main import build_parser
+    from geardyn.io.config import parse_set
+
+    for stage in stages(settings):
+        if not stage.argv:
+            continue
+        args = build_parser(stage.argv[0]).parse_args([*stage.argv, "--out", "x"])
+        c = stage.call
+        assert args.command == stage.kind
+        assert args.preset == c["preset"]
+        assert parse_set(args.sets) == dict(c.get("sets") or {})
+        if stage.kind == "compare":
+            assert args.omega == c["omega"]
+        elif stage.kind == "frc":
+            assert (args.start, args.stop, args.max_points) == (c["start"], c["stop"],
+                                                               c["max_points"])
+            assert args.compare_linear == bool(c.get("compare_linear"))
+            fam = c.get("family")
+            assert args.family == ((fam[0], list(fam[1])) if fam else None)
+        else:
+            assert (args.param, args.start, args.stop, args.steps) == (
+                c["param"], c["start"], c["stop"], c["steps"])
+            assert (args.mode, args.runs, args.transient, args.record) == (
+                c["mode"], c["runs"], c["transient"], c["record"])
+            assert args.hb == bool(c.get("hb")) and args.omega == c.get("omega")
+            assert args.jobs == c.get("jobs")

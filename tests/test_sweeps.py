@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 
 import geardyn as g
+from geardyn.analysis.poincare import RecordSettings
+from geardyn.errors import ConfigError, IntegrationError, NumericalError
+from geardyn.io.config import loads_config
 from geardyn.studies.bifurcation import (
     SweepPlan,
     decode_points,
@@ -15,9 +18,6 @@ from geardyn.studies.bifurcation import (
     parameter,
     run_sweep,
 )
-from geardyn.analysis.poincare import RecordSettings
-from geardyn.errors import ConfigError, IntegrationError, NumericalError
-from geardyn.io.config import loads_config
 from geardyn.sweeps.executor import (
     DaskExecutor,
     ProcessExecutor,

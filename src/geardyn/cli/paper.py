@@ -92,7 +92,8 @@ def replot(directory) -> list:
 
     from geardyn.paper import PaperSettings
     from geardyn.paper.build import write_report
-    from geardyn.paper.run import STATE, sweep_figure, timing_figure
+    from geardyn.paper.run import STATE
+    from geardyn.plots.paper import sweep_figure, timing_figure
 
     d = Path(directory)
     state = json.loads((d / STATE).read_text())

@@ -1,10 +1,11 @@
 """Reproduce the seed paper end to end (``geardyn paper``): Figs. 3-7, the timing claim, and a
 report with the choices made and a claim-by-claim verdict.
 
-The pipeline is a list of :class:`Stage` runs of the ordinary subcommands (``compare``,
-``frc``, ``bifurcation``), each in its own sub-folder of the output, so every figure has its
-dataset, manifest and ``config.toml`` beside it and can be rerun or redrawn on its own
-(``geardyn plot DIR/fig5a_c0``). A rerun on the same folder resumes: finished stages are
+The pipeline is a list of :class:`Stage` calls of the library's studies
+(:mod:`geardyn.studies`: ``comparison``, ``frc``, ``bifurcation``), each writing into its own
+sub-folder of the output the files of the equivalent subcommand (``stage.argv``), so every
+figure has its dataset, manifest and ``config.toml`` beside it and can be rerun or redrawn on
+its own (``geardyn plot DIR/fig5a_c0``). A rerun on the same folder resumes: finished stages are
 skipped, interrupted ``frc`` and ``bifurcation`` stages resume from their checkpoints. The
 timing stage (:mod:`geardyn.analysis.timing`) and the report (:mod:`geardyn.paper.report`,
 verdicts from :mod:`geardyn.paper.claims`) are computed from those outputs only.
@@ -30,15 +31,19 @@ BIF_RANGES = {"c0": (0.05, 3.0), "e0": (0.02, 1.5), "f0": (0.0, 4.0)}
 
 @dataclass(frozen=True)
 class Stage:
-    """One run of a subcommand into ``DIR/key``."""
+    """One study run into ``DIR/key``: ``kind`` names the study (compare | frc | bifurcation
+    | timing | sweep), ``call`` its inputs (``preset``, ``sets`` and the study's keywords) and
+    ``argv`` the equivalent ``geardyn`` command line (what the report shows and ``run.json``
+    records; a test checks that the two agree)."""
 
     key: str
     figure: str
     caption: str
     argv: tuple[str, ...]
     png: str
-    kind: str  # compare | frc | bifurcation | timing
+    kind: str  # compare | frc | bifurcation | timing | sweep
     extra: dict[str, Any] = field(default_factory=dict)
+    call: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -95,25 +100,30 @@ def stages(settings: PaperSettings) -> list[Stage]:
         return ("--from", str(lo), "--to", str(hi), "--max-points", str(max_points))
 
     frc_common = frc_range(settings.frc_max_points)
+    frc_call = {"start": FRC_FROM, "stop": FRC_TO, "max_points": settings.frc_max_points}
     transient, record = settings.bif_periods
+    bif_call = {"steps": settings.bif_steps, "mode": "up", "runs": 2, "transient": transient,
+                "record": record, "jobs": settings.jobs}
     out: list[Stage] = [
         Stage("fig3_waveform", "Fig. 3", "Time-domain waveforms: IHBM (circles) vs Newmark "
               f"from rest (line), preset paper at omega = {FIG3_OMEGA}",
               ("compare", "--preset", "paper", "--omega", str(FIG3_OMEGA)), "compare.png",
-              "compare"),
+              "compare", call={"preset": "paper", "omega": FIG3_OMEGA}),
         Stage("fig3_table1", "Fig. 3 (Table 1)", "The same comparison with Table 1 as "
               f"printed (torque fluctuation f0 = 1: the base is the rotation) at omega = "
               f"{FIG3_OMEGA}", ("compare", "--preset", "table1", "--omega", str(FIG3_OMEGA)),
-              "compare.png", "compare"),
+              "compare.png", "compare", call={"preset": "table1", "omega": FIG3_OMEGA}),
         Stage("timing", "Sec. 4 timing", "IHBM vs Newmark time to the steady state at equal "
               "accuracy", (), "timing.png", "timing"),
         Stage("fig4_backlash", "Fig. 4", "Amplitude-frequency curve with backlash (preset "
               "paper) and without (b = 0)",
-              ("frc", "--preset", "paper", "--compare-linear", *frc_common), "frc.png", "frc"),
+              ("frc", "--preset", "paper", "--compare-linear", *frc_common), "frc.png", "frc",
+              call={"preset": "paper", "compare_linear": True, **frc_call}),
         Stage("fig4_table1", "Fig. 4 (Table 1)", "The same with Table 1 as printed, without "
               "torque fluctuation (f0 = 0)",
               ("frc", "--preset", "table1", "--set", "f0=0", "--compare-linear", *frc_common),
-              "frc.png", "frc"),
+              "frc.png", "frc", call={"preset": "table1", "sets": {"f0": 0.0},
+                                      "compare_linear": True, **frc_call}),
     ]
     out.append(Stage(
         "fig4_poincare", "Fig. 4 (cross-check)", "Poincare points of up-sweeps of time "
@@ -122,7 +132,9 @@ def stages(settings: PaperSettings) -> list[Stage]:
         ("bifurcation", "--preset", "paper", "--param", "omega", "--from", "0.2", "--to",
          "0.5", "--steps", str(settings.bif_steps), "--mode", "up", "--runs", "2",
          "--transient", str(transient), "--record", str(record), "--hb", "--no-progress",
-         *jobs), "bifurcation.png", "bifurcation", {"param": "omega"}))
+         *jobs), "bifurcation.png", "bifurcation", {"param": "omega"},
+        {"preset": "paper", "param": "omega", "start": 0.2, "stop": 0.5, "hb": True,
+         **bif_call}))
     number = {"c0": 5, "e0": 6, "f0": 7}
     for name in ("c0", "e0", "f0"):
         lo, hi = BIF_RANGES[name]
@@ -136,7 +148,9 @@ def stages(settings: PaperSettings) -> list[Stage]:
              "--to", str(hi), "--steps", str(settings.bif_steps), "--omega", str(BIF_OMEGA),
              "--mode", "up", "--runs", "2", "--transient", str(transient), "--record",
              str(record), "--no-progress", *jobs),
-            "bifurcation.png", "bifurcation", {"param": name}))
+            "bifurcation.png", "bifurcation", {"param": name},
+            {"preset": "paper", "sets": {} if name == "f0" else {"f0": BIF_F0}, "param": name,
+             "start": lo, "stop": hi, "omega": BIF_OMEGA, **bif_call}))
         values = ",".join(f"{v:g}" for v in FAMILIES[name])
         if name == "f0":
             lo, hi = settings.f0_range
@@ -151,7 +165,8 @@ def stages(settings: PaperSettings) -> list[Stage]:
             f"Amplitude-frequency curves for {name} = {values.replace(',', ', ')} "
             "(preset paper)",
             ("frc", "--preset", "paper", "--family", f"{name}={values}", *frc_common),
-            "frc.png", "frc", {"param": name}))
+            "frc.png", "frc", {"param": name},
+            {"preset": "paper", "family": (name, FAMILIES[name]), **frc_call}))
     return out
 
 

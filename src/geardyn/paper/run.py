@@ -25,41 +25,38 @@ def _stage_done(sub: Path, argv: list[str]) -> bool:
 
 
 def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) -> dict[str, Any]:
-    """Run one stage (a ``geardyn`` subcommand in-process, its output captured into
-    ``DIR/logs/KEY.log``); never raises for a failed stage: the failure is recorded."""
-    from geardyn.cli.main import main
+    """Run one stage (a study call, its summary lines captured into ``DIR/logs/KEY.log``);
+    never raises for a failed stage: the failure is recorded (exit status 2 for bad input,
+    3 for a numerical failure, like the equivalent command)."""
+    from geardyn.errors import ConfigError, GeardynError, Interrupted, NumericalError
     from geardyn.io.store import write_text
 
     sub = root / stage.key
     t0 = time.perf_counter()
     if stage.kind in ("timing", "sweep"):
         argv = [f"paper-{stage.kind}", *(["--quick"] if settings.quick else [])]
-        if _stage_done(sub, argv) and not force:
-            return {"status": "skipped (finished earlier)", "seconds": 0.0, "exit": 0}
-        buf = io.StringIO()
-        fn = timing_stage if stage.kind == "timing" else sweep_stage
-        try:
-            with contextlib.redirect_stdout(buf):
-                fn(sub, settings, argv, force)
-            code, err = 0, ""
-        except Exception as exc:  # recorded, the other stages still run
-            code, err = 3, f"{type(exc).__name__}: {exc}"
     else:
         argv = [*stage.argv, "--out", str(sub)] + (["--force"] if force else [])
-        if _stage_done(sub, argv) and not force:
-            return {"status": "skipped (finished earlier)", "seconds": 0.0, "exit": 0}
-        buf, ebuf = io.StringIO(), io.StringIO()
-        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(ebuf):
-            code = main(argv)
-        err = ebuf.getvalue().strip()
-        buf.write(ebuf.getvalue())
-        if code > 128:  # Ctrl-C / SIGTERM inside the stage: stop the whole pipeline
-            from geardyn.errors import Interrupted
-
-            raise Interrupted(f"interrupted in stage {stage.key} (its finished work is kept; "
-                              f"run the same command again to resume)", signum=code - 128)
+    if _stage_done(sub, argv) and not force:
+        return {"status": "skipped (finished earlier)", "seconds": 0.0, "exit": 0}
+    buf = io.StringIO()
+    fn = STAGE_RUNNERS[stage.kind]
+    try:
+        with contextlib.redirect_stdout(buf):
+            fn(stage, sub, settings, argv, force)
+        code, err = 0, ""
+    except Interrupted:
+        raise
+    except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM inside the stage: stop the pipeline
+        signum = int(getattr(exc, "signum", 2))
+        raise Interrupted(f"interrupted in stage {stage.key} (its finished work is kept; run "
+                          f"the same command again to resume)", signum=signum) from None
+    except ConfigError as exc:  # recorded, the other stages still run
+        code, err = 2, f"{type(exc).__name__}: {exc}"
+    except (NumericalError, GeardynError, ArithmeticError) as exc:
+        code, err = 3, f"{type(exc).__name__}: {exc}"
     (root / "logs").mkdir(exist_ok=True)
-    if stage.kind in ("timing", "sweep") and err:
+    if err:
         buf.write(f"\n{err}\n")
     write_text(root / "logs" / f"{stage.key}.log", buf.getvalue())
     status = "complete" if code == 0 else f"failed (exit {code})"
@@ -67,7 +64,121 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
             "error": err.splitlines()[-1] if code and err else None}
 
 
-def timing_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool) -> None:
+def _problem(call: dict[str, Any]) -> Any:
+    from geardyn.io.config import as_problem
+
+    return as_problem(call["preset"], sets=dict(call.get("sets") or {}))
+
+
+def _output(sub: Path, command: str, argv: list[str], identity: dict, force: bool) -> Any:
+    """The stage's run folder, as the equivalent command would open it."""
+    from geardyn.io.store import OutputFolder
+
+    return OutputFolder(sub, command=command, arguments=argv, parameters=identity,
+                        force=force).prepare()
+
+
+def _finish(out: Any, result: Any, **fields: Any) -> None:
+    from geardyn.status import failure
+
+    if not result.success:
+        raise failure(result)
+    out.complete(**fields)
+
+
+def compare_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+                  force: bool) -> None:
+    """Seed Fig. 3: :func:`geardyn.studies.comparison` into ``sub``."""
+    from geardyn.integrate import default_steps_per_period
+    from geardyn.studies.comparison import comparison
+
+    problem = _problem(stage.call)
+    omega = float(stage.call["omega"])
+    nsp = default_steps_per_period(problem.system, problem.base_frequency(omega))
+    settings_ = {"tol": 1e-8, "steps_per_period": nsp, "max_periods": 20000}
+    out = _output(sub, "compare", argv, {"omega": omega, "preset": problem.preset,
+                                         "problem": problem.document, **settings_}, force)
+    with out.guard():
+        result = comparison(problem, omega, **settings_)
+        result.write(out, attrs={"command_line": command_line_of(argv)})
+        _finish(out, result, max_relative_difference=result.max_relative_difference)
+    print("\n".join(result.summary()))
+
+
+def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+              force: bool) -> None:
+    """Figs. 4-6(b): :func:`geardyn.studies.frc` into ``sub`` (journaled: an interrupted
+    stage resumes)."""
+    from geardyn.studies.frc import JOURNAL, FRCOptions, frc, study_identity
+
+    problem = _problem(stage.call)
+    c = {k: v for k, v in stage.call.items() if k not in ("preset", "sets")}
+    fam = c.get("family")
+    options = FRCOptions(c["start"], c["stop"], family=(fam[0], tuple(fam[1])) if fam else None,
+                         compare_linear=bool(c.get("compare_linear")),
+                         max_points=int(c["max_points"]))
+    out = _output(sub, "frc", argv, study_identity(problem, options), force)
+    with out.guard():
+        result = frc(problem, c["start"], c["stop"], family=options.family,
+                     compare_linear=options.compare_linear, max_points=options.max_points,
+                     journal=out.file(JOURNAL))
+        if result.status.value == "interrupted":
+            result.write(out)
+            from geardyn.errors import Interrupted
+
+            raise Interrupted(result.message)
+        result.write(out, attrs={"command_line": command_line_of(argv)})
+        _finish(out, result, points=len(result.rows), stop_reasons=result.stop_reasons)
+    out.file(JOURNAL).unlink(missing_ok=True)
+    print("\n".join(result.summary()))
+
+
+def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+                      force: bool) -> None:
+    """Figs. 4 (cross-check) and 5-7(a): :func:`geardyn.studies.bifurcation.run_sweep` into
+    ``sub`` (every chunk saved as it finishes: an interrupted stage resumes)."""
+    import numpy as np
+
+    from geardyn.analysis.classify import ClassifyOptions
+    from geardyn.analysis.poincare import RecordSettings
+    from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
+    from geardyn.sweeps.executor import make_executor
+    from geardyn.sweeps.store import ChunkStore
+
+    problem = _problem(stage.call)
+    c = stage.call
+    spec = parameter(problem, c["param"], c.get("omega"))
+    values = tuple(float(v) for v in np.linspace(c["start"], c["stop"], c["steps"]))
+    plan = SweepPlan(spec, values, mode=c["mode"], runs=c["runs"],
+                     settings=RecordSettings(transient=c["transient"], record=c["record"]),
+                     classify=ClassifyOptions())
+    out = _output(sub, "bifurcation", argv, {"sweep": plan.identity(),
+                                             "preset": problem.preset,
+                                             "problem": problem.document}, force)
+    ex = make_executor(jobs=c.get("jobs"))
+    try:
+        with out.guard():
+            result = run_sweep(plan, executor=ex, store=ChunkStore(out.path, out.fingerprint),
+                               problem=problem, hb=bool(c.get("hb")))
+            if result.status.value == "interrupted":
+                from geardyn.errors import Interrupted
+
+                raise Interrupted(result.message)
+            result.write(out, attrs={"command_line": command_line_of(argv)})
+            _finish(out, result, points=len(result.points), counts=result.counts())
+    finally:
+        ex.close()
+    print("\n".join(result.report()))
+
+
+def command_line_of(argv: list[str]) -> str:
+    from geardyn.io.store import command_line
+
+    return command_line(argv)
+
+
+def timing_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+                 force: bool) -> None:
     """The seed's timing claim: IHBM vs Newmark to the steady state at equal accuracy, on the
     Fig. 3 case (preset paper) and on Table 1 as printed."""
     from geardyn import __version__
@@ -107,31 +218,10 @@ def timing_stage(sub: Path, settings: PaperSettings, argv: list[str], force: boo
         out.write_csv("timing.csv", cols)
         out.write_netcdf("timing.nc", table_dataset(
             cols, nc_attrs({**data, "command_line": " ".join(argv)})))
+        from geardyn.plots.paper import timing_figure
+
         out.write_figure("timing.png", timing_figure(data))
         out.complete(ratios=[r["timing"]["ratio_newmark_over_hb"] for r in records])
-
-
-def timing_figure(data: dict[str, Any]):
-    """Bars of the wall times (log scale): the seed's and ours, per case."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
-    ax = fig.subplots()
-    labels = ["seed (its machine)"] + [c["label"] for c in data["cases"]]
-    hb = [data["seed"]["ihbm_s"]] + [c["timing"]["hb_seconds"] for c in data["cases"]]
-    nm = [data["seed"]["newmark_s"]] + [c["timing"]["newmark_seconds"] for c in data["cases"]]
-    x = range(len(labels))
-    ax.bar([i - 0.2 for i in x], hb, width=0.4, label="IHBM (one cold-start solve)")
-    ax.bar([i + 0.2 for i in x], nm, width=0.4, label="Newmark from rest to steady state")
-    ax.set_yscale("log")
-    ax.set_xticks(list(x), labels, fontsize="small")
-    ax.set_ylabel("wall time [s]")
-    ax.set_xlabel("case (ours: equal accuracy, error "
-                  f"{data['cases'][0]['timing']['target']:g} of the peak-to-peak)")
-    ax.legend(fontsize="small")
-    ax.grid(True, axis="y", alpha=0.3)
-    ax.set_title("Time to the periodic steady state", fontsize="medium")
-    return fig
 
 
 def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
@@ -166,7 +256,7 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     return state
 
 
-__all__ = ["run_paper", "run_stage", "timing_figure", "timing_stage"]
+__all__ = ["STAGE_RUNNERS", "run_paper", "run_stage", "sweep_stage", "timing_stage"]
 
 
 # ---- Fig. 7(b): up/down time-integration sweeps ------------------------------------------------
@@ -189,7 +279,8 @@ def _sweep_task(task: tuple[float, str, tuple[float, ...], int, int]) -> dict[st
             "q_min": r.q_min.tolist(), "impact": list(r.impact), "steps": r.steps}
 
 
-def sweep_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool) -> None:
+def sweep_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+                force: bool) -> None:
     """Fig. 7(b) by up- and down-sweeps of time integration (state carried over), one pair per
     f0: with torque fluctuation the HB base is the rotation (>= 100 harmonics) and the
     continuation crawls through the superharmonic wiggles (thousands of points at ~50 ms),
@@ -234,30 +325,12 @@ def sweep_stage(sub: Path, settings: PaperSettings, argv: list[str], force: bool
             "steps": sum(r["steps"] for r in results)}
         out.write_json("sweep.json", meta)
         out.write_netcdf("sweep.nc", table_dataset(cols, nc_attrs(meta)))
+        from geardyn.plots.paper import sweep_figure
+
         out.write_figure("sweep.png", sweep_figure(cols, meta))
         out.complete()
 
 
-def sweep_figure(cols: dict[str, list], meta: dict[str, Any]):
-    """Up-sweeps solid with dots, down-sweeps dashed with crosses, one colour per f0."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.5, 5.2), layout="constrained")
-    ax = fig.subplots()
-    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
-    f0s = list(dict.fromkeys(float(v) for v in cols["f0"]))
-    for j, f0 in enumerate(f0s):
-        for d, style, marker in (("up", "-", "o"), ("down", "--", "x")):
-            idx = [i for i in range(len(cols["f0"]))
-                   if float(cols["f0"][i]) == f0 and cols["direction"][i] == d]
-            ax.plot([float(cols["omega"][i]) for i in idx],
-                    [float(cols["amplitude"][i]) for i in idx], style, marker=marker, ms=3,
-                    color=colours[j % len(colours)], label=f"f0 = {f0:g}, {d}-sweep")
-    ax.set_xlabel("omega = w1/w0 (dimensionless rotational frequency)")
-    ax.set_ylabel("amplitude of q = x1 - x2, (q_max - q_min)/2 (dimensionless)")
-    ax.set_title(f"preset paper: up/down time-integration sweeps, {meta['periods']} base "
-                 f"periods per frequency ({meta['measure_periods']} measured)",
-                 fontsize="medium")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", ncol=2)
-    return fig
+#: the study that runs each kind of stage
+STAGE_RUNNERS = {"compare": compare_stage, "frc": frc_stage, "bifurcation": bifurcation_stage,
+                 "timing": timing_stage, "sweep": sweep_stage}
