@@ -6,6 +6,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from tomli_w import dumps
 
 from geardyn.errors import ConfigError
 from geardyn.io.config import (
@@ -19,7 +20,6 @@ from geardyn.io.config import (
     parse_set,
     resolve,
 )
-from geardyn.io.toml_writer import dumps
 from geardyn.model.params import GearPair, preset
 
 # the [system] schema exactly as the contract states it

@@ -9,10 +9,10 @@ import tomllib
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tomli_w import dumps
 
 from geardyn.errors import ConfigError
 from geardyn.io.config import Problem, loads_config, parse_set, resolve
-from geardyn.io.toml_writer import dumps
 from geardyn.model.params import PARAMETERS
 
 SETTINGS = settings(max_examples=120, deadline=None,

@@ -173,7 +173,7 @@ def stopped(out: Any, result: Any) -> int:
     from geardyn.cli.main import EXIT_LOST
 
     out.update(status=result.status.value, error=result.message)
-    print(f"geardyn: error: {result.message}", file=sys.stderr)
+    print(f"geardyn: error: {' '.join(result.message.split())}", file=sys.stderr)
     if result.status.value == "interrupted":
         return 128 + int(signal.Signals[result.signal or "SIGINT"])
     return EXIT_LOST

@@ -298,9 +298,9 @@ class Problem:
 
     def to_toml(self) -> str:
         """The resolved config as TOML (loads back to an equal problem)."""
-        from geardyn.io.toml_writer import dumps
+        import tomli_w
 
-        return dumps(self.document)
+        return tomli_w.dumps(self.document)
 
     def omega_meaning(self) -> str:
         return self.frequency.meaning()

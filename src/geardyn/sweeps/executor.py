@@ -20,13 +20,21 @@ numba builds and CPU features (numba compiles without fast-math, so no fused mul
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures as cf
+import contextlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
-from geardyn.errors import ConfigError
+from geardyn.errors import ConfigError, ExecutorLost
+
+#: what a lost scheduler (or an unreachable one) raises in a client's calls: cancelled
+#: futures (distributed's FuturesCancelledError is a CancelledError), closed comms (OSError
+#: subclasses), timeouts
+_LOST_ERRORS: tuple[type[BaseException], ...] = (cf.CancelledError, asyncio.CancelledError,
+                                                 OSError, TimeoutError)
 
 #: BLAS/OpenMP thread variables set in every worker before numpy starts its pools
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -196,60 +204,136 @@ class ProcessExecutor:
         return f"local process pool, {self.workers} worker(s) ({self._method})"
 
 
+#: how to install what Dask executors need (the optional extra of pyproject.toml)
+DASK_EXTRA = "pip install 'geardyn[dask]' (from a checkout: pip install -e '.[dask]')"
+
+
+def dask_client_class() -> Any:
+    """``distributed.Client``, or a one-line :class:`ConfigError` naming the optional extra
+    when Dask is not installed (local process pools need nothing)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError(f"--scheduler: Dask clusters need the optional dask extra; "
+                          f"install it with {DASK_EXTRA}") from None
+    return Client
+
+
 class DaskExecutor:
     """Tasks on a Dask cluster: a given :class:`distributed.Client`, or one connected to
-    ``address`` (closed again by :meth:`close`)."""
+    ``address`` (closed again by :meth:`close`).
+
+    Faults. A worker that dies is the scheduler's business: it reruns the worker's tasks
+    elsewhere, and the sweep's results are the same. A scheduler that goes away (or a client
+    that cannot reach it any more) cancels every future: :meth:`wait_first` and
+    :meth:`result` then raise :class:`~geardyn.errors.ExecutorLost` naming the address, and
+    the sweep keeps its saved chunks (a rerun on a new cluster resumes). While this executor
+    runs, distributed's own loggers are held to critical messages: their reconnection
+    tracebacks would otherwise fill stderr (the lost scheduler is reported once, by us).
+    """
+
+    #: loggers whose warnings and tracebacks a lost scheduler sets off
+    QUIET_LOGGERS = ("distributed", "tornado", "asyncio")
 
     def __init__(self, client: Any = None, address: str | None = None) -> None:
         if (client is None) == (address is None):
             raise ConfigError("scheduler: give either a dask.distributed Client or an address")
-        from distributed import Client
-
+        Client = dask_client_class()
+        self._quiet()
         self._own = client is None
         if client is None:
             try:
                 client = Client(address, timeout="10s", set_as_default=False)
             except (OSError, TimeoutError, ValueError) as exc:
+                self._unquiet()
                 raise ConfigError(f"--scheduler {address}: cannot connect to a Dask scheduler "
                                   f"({type(exc).__name__}: {exc})") from None
         self.client = client
+        self.address = address or getattr(getattr(client, "scheduler", None), "address", "?")
         try:
             n = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
         except Exception:  # noqa: BLE001 - advice only
             n = 1
         self.workers = max(1, int(n))
 
+    def _quiet(self) -> None:
+        import logging
+
+        # distributed gives its child loggers levels of their own (distributed.client, ...):
+        # each one is held, not just the parents
+        names = [n for n in list(logging.root.manager.loggerDict)
+                 if n.split(".")[0] in self.QUIET_LOGGERS] + list(self.QUIET_LOGGERS)
+        self._levels = {}
+        for name in dict.fromkeys(names):
+            log = logging.getLogger(name)
+            self._levels[name] = log.level
+            log.setLevel(logging.CRITICAL + 1)
+
+    def _unquiet(self) -> None:
+        import logging
+
+        for name, level in getattr(self, "_levels", {}).items():
+            logging.getLogger(name).setLevel(level)
+        self._levels = {}
+
+    def _lost(self, exc: BaseException) -> ExecutorLost:
+        if isinstance(exc, cf.CancelledError | asyncio.CancelledError):
+            reason = "the connection to it closed and the running tasks were cancelled"
+        else:  # distributed's messages run over several lines: keep the first
+            first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+            reason = f"{type(exc).__name__}{': ' + first if first else ''}"
+        return ExecutorLost(f"lost the Dask scheduler at {self.address} ({reason})",
+                            address=str(self.address))
+
     def submit(self, fn: Callable[[Any], Any], task: Any, key: str | None = None) -> Any:
         kwargs = {"key": key} if key is not None else {}
         # pure=False: never deduplicate (a rerun must really run); retries are not used, a
         # failing task is a failure of the sweep
-        return self.client.submit(run_pinned, fn, task, pure=False, **kwargs)
+        try:
+            return self.client.submit(run_pinned, fn, task, pure=False, **kwargs)
+        except _LOST_ERRORS as exc:
+            raise self._lost(exc) from None
 
     def wait_first(self, futures: Iterable[Any]) -> set[Any]:
         from distributed import wait
 
         # wait() looks up the current client: make it ours (it need not be the default one)
-        with self.client.as_current():
-            done, _ = wait(list(futures), return_when="FIRST_COMPLETED")
+        try:
+            with self.client.as_current():
+                done, _ = wait(list(futures), return_when="FIRST_COMPLETED")
+        except _LOST_ERRORS as exc:
+            raise self._lost(exc) from None
         return set(done)
 
     def result(self, future: Any) -> Any:
-        return future.result()
+        if future.status == "error":  # the task's own exception, whatever its type
+            return future.result()
+        if future.status == "cancelled":  # only a lost scheduler cancels our futures
+            raise self._lost(cf.CancelledError("the task was cancelled"))
+        try:
+            return future.result()
+        except _LOST_ERRORS as exc:
+            raise self._lost(exc) from None
 
     def cancel(self, futures: Iterable[Any]) -> None:
         futures = list(futures)
         if futures:
-            self.client.cancel(futures)
+            with contextlib.suppress(Exception):  # nothing to cancel on a lost scheduler
+                self.client.cancel(futures)
 
     def close(self) -> None:
-        if self._own:
-            self.client.close()
+        try:
+            if self._own:
+                with contextlib.suppress(Exception):
+                    self.client.close(timeout=2)
+        finally:
+            self._unquiet()
 
     def abort(self) -> None:
         self.close()  # the cancelled futures were released by cancel()
 
     def describe(self) -> str:
-        return f"Dask cluster at {self.client.scheduler.address}, {self.workers} thread(s)"
+        return f"Dask cluster at {self.address}, {self.workers} thread(s)"
 
 
 def make_executor(jobs: int | None = None, scheduler: str | None = None, client: Any = None,
