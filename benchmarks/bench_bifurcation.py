@@ -39,7 +39,7 @@ import numpy as np
 
 from geardyn import GearPair
 from geardyn.analysis.poincare import RecordSettings, steps_and_samples
-from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
+from geardyn.studies.diagram import SweepPlan, parameter, run_sweep
 from geardyn.sweeps.executor import ProcessExecutor, SerialExecutor, cpu_count
 from geardyn.sweeps.store import ChunkStore
 

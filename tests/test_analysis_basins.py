@@ -10,7 +10,7 @@ import pytest
 import geardyn as g
 from geardyn.analysis.poincare import RecordSettings
 from geardyn.errors import ConfigError
-from geardyn.studies.basins import (
+from geardyn.studies.attractors import (
     BasinPlan,
     basins,
     basins_dataset,

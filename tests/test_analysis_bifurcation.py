@@ -14,7 +14,7 @@ from geardyn.continuation.start import solve_periodic
 from geardyn.errors import ConfigError
 from geardyn.io.config import loads_config
 from geardyn.stability.floquet import floquet
-from geardyn.studies.bifurcation import (
+from geardyn.studies.diagram import (
     SweepPlan,
     bifurcation,
     initial_state,

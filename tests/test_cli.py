@@ -159,37 +159,52 @@ def test_rerun_resumes_and_other_run_needs_force(tmp_path, capsys):
 # -- bad input: exit 2, one line, nothing written ---------------------------------------------
 
 
-@pytest.mark.parametrize("argv", [
-    [],
-    ["bogus"],
-    ["solve"],
-    ["solve", "--omega", "0.3"],
-    ["solve", "--omega", "abc", "--out", "{out}"],
-    ["solve", "--omega", "-1", "--out", "{out}"],
-    ["solve", "--omega", "nan", "--out", "{out}"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--frobnicate"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--set", "km=abc"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--set", "km=-1"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--set", "kmm=1"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--set", "nonsense"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--preset", "table9"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--config", "{missing}"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--harmonics", "0"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--harmonics", "2.5"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--method", "newton"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--samples", "4"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--config", "{generic}", "--set", "km=6e8"],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--config", "{generic}", "--preset",
-     "table1"],
-    ["solve", "--omega", "1e300", "--out", "{out}", *GEAR],
-    ["solve", "--omega", "0.3", "--out", "{out}", "--set", "z1=97", "--set", "z2=89"],
-    ["check", "{missing}"],
-    ["check", "{generic}", "--config", "{other}"],
-    ["solve", "--omega", "0.3", "--out", "{blocker}/sub", *GEAR],
-    ["solve", "--omega", "0.3", "--out", "{blocker}", *GEAR],
+@pytest.mark.parametrize("argv, needle", [
+    ([], "missing command"),
+    (["bogus"], "invalid choice: 'bogus'"),
+    (["solve"], "required: --omega, --out"),
+    (["solve", "--omega", "0.3"], "required: --out"),
+    (["solve", "--omega", "abc", "--out", "{out}"], "--omega: must be a number (got 'abc')"),
+    (["solve", "--omega", "-1", "--out", "{out}"], "--omega: must be a finite number > 0"),
+    (["solve", "--omega", "nan", "--out", "{out}"], "--omega: must be a finite number"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--frobnicate"],
+     "unrecognized arguments: --frobnicate"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--set", "km=abc"],
+     "--set km=abc: gear.km: must be a number in N/m"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--set", "km=-1"],
+     "gear.km: must be a finite number > 0 in N/m (got -1.0)"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--set", "kmm=1"],
+     "'kmm' is not a gear parameter (did you mean km?"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--set", "nonsense"],
+     "--set nonsense: must be NAME=VALUE"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--preset", "table9"],
+     "preset: must be one of table1, paper (got 'table9')"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--config", "{missing}"],
+     "config file not found"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--harmonics", "0"],
+     "--harmonics: must be an integer >= 1 (got '0')"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--harmonics", "2.5"],
+     "--harmonics: must be an integer >= 1 (got '2.5')"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--method", "newton"],
+     "--method: invalid choice: 'newton'"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--samples", "4"],
+     "solver.samples: must be >= 8 (got 4)"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--config", "{generic}", "--set",
+      "km=6e8"], "gear parameters do not apply to the generic [system]"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--config", "{generic}", "--preset",
+      "table1"], "--preset table1: cannot be combined with the generic [system]"),
+    (["solve", "--omega", "1e300", "--out", "{out}", *GEAR],
+     "--omega 1e+300: the highest harmonic frequency"),
+    (["solve", "--omega", "0.3", "--out", "{out}", "--set", "z1=97", "--set", "z2=89"],
+     "solver.harmonics: the default 129495"),
+    (["check", "{missing}"], "config file not found"),
+    (["check", "{generic}", "--config", "{other}"], "config given twice"),
+    (["solve", "--omega", "0.3", "--out", "{blocker}/sub", *GEAR], "cannot create"),
+    (["solve", "--omega", "0.3", "--out", "{blocker}", *GEAR],
+     "exists and is not a directory"),
 ])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, generic_config,
-                                                            argv):
+                                                            argv, needle):
     blocker = tmp_path / "blocker"
     blocker.write_text("a file, not a folder")
     other = tmp_path / "other.toml"
@@ -201,6 +216,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, ge
     code, stdout, err = run(argv, capsys)
     assert code == 2, (argv, err)
     assert_one_line_error(err)
+    assert needle in err, (argv, err)  # the message names the input and the rule
     assert "usage:" not in err and stdout == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
 

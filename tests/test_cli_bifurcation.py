@@ -203,10 +203,13 @@ def test_basins_cli(config, tmp_path, capsys):
     assert (out / "basins.png").read_bytes()[:4] == b"\x89PNG"
     assert read_netcdf(out / "basins.nc")["attractor"].shape == (3, 5)
     assert "HB (static)" in capsys.readouterr().out
+    capsys.readouterr()
     assert main(["basins", "--config", config, "--omega", "0.52", "--x-range", "2,1",
                  "--out", str(tmp_path / "b2")]) == 2
+    assert "--x-range" in capsys.readouterr().err
     assert main(["basins", "--config", config, "--omega", "0.52", "--dof", "2",
                  "--out", str(tmp_path / "b3")]) == 2
+    assert "--dof: must be between 1 and 1 (got 2)" in capsys.readouterr().err
 
 
 def test_hb_overlay_passes_through_the_period_one_poincare_points(tmp_path):

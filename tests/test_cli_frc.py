@@ -97,11 +97,13 @@ def test_frc_parameter_continuation_has_leading_column(tmp_path):
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["--from", "0.5", "--to", "0.5"], "--to"),
-    (["--from", "-1", "--to", "0.5"], "--from"),
-    (["--param", "c0", "--from", "0.5", "--to", "1"], "--omega"),
-    (["--param", "nonsense", "--omega", "1", "--from", "0.5", "--to", "1"], "nonsense"),
-    (["--family", "c0=a,b", "--from", "0.5", "--to", "1"], "family"),
+    (["--from", "0.5", "--to", "0.5"], "--to: must differ from --from (both 0.5)"),
+    (["--from", "-1", "--to", "0.5"], "--from/--to: frequencies must be > 0"),
+    (["--param", "c0", "--from", "0.5", "--to", "1"], "--param c0: needs --omega"),
+    (["--param", "nonsense", "--omega", "1", "--from", "0.5", "--to", "1"],
+     "--param nonsense: unknown gear parameter"),
+    (["--family", "c0=a,b", "--from", "0.5", "--to", "1"],
+     "--family: values must be numbers"),
 ])
 def test_frc_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "bad"
@@ -116,7 +118,7 @@ def test_frc_resume_skips_finished_curves(tmp_path):
     """A journaled study reuses the finished curves of an interrupted run: their points come
     from the journal (a tampered value shows it), only the missing curve is computed."""
     from geardyn.continuation.journal import Journal
-    from geardyn.studies.frc import frc
+    from geardyn.studies.curves import frc
 
     journal = tmp_path / "frc.journal.jsonl"
     kw = dict(family=("e0", [0.3, 1.0]), stability=False, journal=journal)

@@ -168,7 +168,7 @@ def test_fuzz_vocabulary_can_succeed(argv):
 
 import geardyn.analysis.poincare as poincare_module  # noqa: E402
 import geardyn.integrate as integrate_module  # noqa: E402
-import geardyn.studies.basins as basins_module  # noqa: E402
+import geardyn.studies.attractors as basins_module  # noqa: E402
 import geardyn.sweeps.executor as executor_module  # noqa: E402
 
 _OSC = _WORK / "osc.toml"

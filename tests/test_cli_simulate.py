@@ -145,14 +145,16 @@ def test_simulate_generic_system(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--periods", "0"], "--periods"),
-    (["--periods", "2", "--method", "rk4"], "--method"),
-    (["--periods", "2", "--x0", "1,2,3"], "--x0"),
-    (["--periods", "2", "--x0", "1,nan"], "--x0"),
-    (["--periods", "2", "--steps-per-period", "1"], "--steps-per-period"),
-    (["--periods", "2", "--transient", "-1"], "--transient"),
-    (["--periods", "100000", "--steps-per-period", "1000"], "--record-every"),
-    (["--periods", "2", "--set", "ct1=-5"], "ct1"),
+    (["--periods", "0"], "--periods: must be an integer >= 1"),
+    (["--periods", "2", "--method", "rk4"], "--method: invalid choice: 'rk4'"),
+    (["--periods", "2", "--x0", "1,2,3"], "--x0: must have 2 numbers, one per DOF"),
+    (["--periods", "2", "--x0", "1,nan"], "--x0: must be finite numbers"),
+    (["--periods", "2", "--steps-per-period", "1"],
+     "--steps-per-period: must be an integer >= 2"),
+    (["--periods", "2", "--transient", "-1"], "--transient: must be an integer >= 0"),
+    (["--periods", "100000", "--steps-per-period", "1000"],
+     "rows (limit 1000000); use --record-every"),
+    (["--periods", "2", "--set", "ct1=-5"], "gear.ct1: must be a finite number >= 0"),
 ])
 def test_simulate_bad_input_is_exit_2_and_writes_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "bad"

@@ -152,21 +152,35 @@ def test_aft_force_coefficients_converge_to_exact():
 # ---- Newton ---------------------------------------------------------------------------------
 
 
-def test_newton_converges_quadratically_with_contact_loss():
-    system = oscillator(zeta=0.1, b=1.0, f0=0.2, f1=0.6)
-    W = 1.3
-    sol = g.solve_periodic(system, W, 25)
-    assert sol.impact(0).regime in ("single_sided", "double_sided")
-    # start from a perturbed solution and watch the residual history
-    A = sol.coefficients * (1 + 0.05 * np.cos(np.arange(51)))
-    s2 = g.solve_periodic(system, W, 25, initial=A, options=g.HBOptions(tol=1e-15,
-                                                                         max_iterations=12),
+def _newton_orders(history, floor: float = 1e-10) -> np.ndarray:
+    """Scale-free convergence orders log(r_k+1 / r_k) / log(r_k / r_k-1) of a residual
+    history, over the steps well above the floor where round-off and the switching instants'
+    location (to ~1e-12) take over."""
+    r = np.array([v for v in history if v > floor])
+    return np.log(r[2:] / r[1:-1]) / np.log(r[1:-1] / r[:-2])
+
+
+@pytest.mark.parametrize("case", ["oscillator_contact_loss", "gear_pair_paper"])
+def test_newton_converges_quadratically(case):
+    """Newton on the exact piecewise-linear Galerkin residual converges quadratically (its
+    Jacobian is exact): the order measured scale-free is at least 2 (pre-asymptotic steps,
+    where the constant still falls, give more), not the 1 of a frozen Jacobian or the 1.6
+    of a secant."""
+    if case == "oscillator_contact_loss":
+        system, W, N = oscillator(zeta=0.1, b=1.0, f0=0.2, f1=0.6), 1.3, 25
+    else:
+        gs = g.preset("paper").to_system()
+        system, W, N = gs.system, gs.base_frequency(0.3), 30
+    sol = g.solve_periodic(system, W, N)
+    if case == "oscillator_contact_loss":
+        assert sol.impact(0).regime in ("single_sided", "double_sided")
+    A = sol.coefficients * (1 + 0.2 * np.cos(np.arange(sol.coefficients.shape[1])))
+    s2 = g.solve_periodic(system, W, N, initial=A,
+                          options=g.HBOptions(tol=1e-15, max_iterations=12),
                           raise_on_failure=False)
-    h = np.array([r for r in s2.history if r > 1e-13])
-    assert h.size >= 3
-    # quadratic: log r_{k+1} ~ 2 log r_k (ratio of logs near 2)
-    orders = np.log(h[2:]) / np.log(h[1:-1])
-    assert np.max(orders) > 1.8
+    orders = _newton_orders(s2.history)
+    assert orders.size >= 1, s2.history
+    assert np.all(orders > 1.8) and orders[-1] < 4.5, (orders, s2.history)
 
 
 def test_nonconvergence_raises_with_residual():

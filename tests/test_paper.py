@@ -82,6 +82,102 @@ def test_other_run_in_the_folder_is_refused(tmp_path, capsys):
     assert len(err) == 1 and "--force" in err[0]
 
 
+# ---- every verdict against its evidence files -------------------------------------------------
+
+
+def _claim_rows(out, figure: str) -> list[list[str]]:
+    md = (out / "report.md").read_text()
+    rows = []
+    for ln in md.splitlines():
+        if ln.startswith(f"| {figure} |"):
+            cells = [c.strip() for c in ln.strip("|").split(" | ")]
+            rows.append(cells)
+    return rows
+
+
+def _verdict(rows, needle: str) -> str:
+    match = [r for r in rows if needle in r[2]]
+    assert len(match) == 1, (needle, rows)
+    return match[0][3]
+
+
+def _csv(path):
+    import csv
+
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_fig3_verdicts_follow_the_waveform_differences_in_compare_csv(paper_dir):
+    """Recompute the Fig. 3 difference from the two waveforms of compare.csv (not from
+    compare.json) and check each verdict against the stated bound (1e-3, regimes agree)."""
+    out, _ = paper_dir
+    rows = _claim_rows(out, "Fig. 3")
+    for key, needle in (("fig3_waveform", "preset paper"), ("fig3_table1", "Table 1")):
+        cols = _csv(out / key / "compare.csv")
+        diffs = []
+        for dof in ("x1", "x2"):
+            hb = [float(r[f"{dof}_ihbm"]) for r in cols]
+            nm = [float(r[f"{dof}_newmark"]) for r in cols]
+            diffs.append(max(abs(a - b) for a, b in zip(nm, hb, strict=True))
+                         / (max(hb) - min(hb)))
+        rec = json.loads((out / key / "compare.json").read_text())
+        assert max(diffs) == pytest.approx(rec["max_relative_difference"]["overall"])
+        agree = rec["impact"][0]["agree"]
+        expected = C.REPRODUCED if max(diffs) < 1e-3 and agree else C.NOT
+        assert _verdict(rows, needle) == expected, (key, diffs)
+
+
+def _folds_from_table(path, curve: str) -> int:
+    """Turning points of omega along the traced period-1 branch, from frc.csv alone."""
+    omega = [float(r["omega"]) for r in _csv(path)
+             if r["curve"] == curve and r["period"] == "1"]
+    steps = [b - a for a, b in zip(omega, omega[1:], strict=False) if b != a]
+    return sum(1 for a, b in zip(steps, steps[1:], strict=False) if a * b < 0)
+
+
+def test_fig4_verdicts_follow_the_folds_of_frc_csv(paper_dir):
+    """Count the folds of the backlash curve from the omega column of frc.csv (turning
+    points), check them against points.json and the verdict against the rule (two folds and
+    a fold-free b = 0 curve are needed for 'reproduced')."""
+    out, _ = paper_dir
+    rows = _claim_rows(out, "Fig. 4")
+    for key, needle in (("fig4_backlash", "preset paper"), ("fig4_table1", "Table 1")):
+        folds = _folds_from_table(out / key / "frc.csv", "nonlinear")
+        linear = _folds_from_table(out / key / "frc.csv", "linear")
+        points = json.loads((out / key / "points.json").read_text())
+        listed = [s for s in points["special_points"]
+                  if s["kind"] == "fold" and s.get("curve") == "nonlinear"]
+        assert folds == len(listed), key
+        assert f"with backlash {folds} folds" in _verdict_row(rows, needle)
+        verdict = _verdict(rows, needle)
+        if folds < 2 or linear:
+            assert verdict != C.REPRODUCED, key
+        else:
+            assert verdict in (C.REPRODUCED, C.QUALITATIVE), key
+    # the seed's case shows its two folds (the paper preset exists for it)
+    assert _folds_from_table(out / "fig4_backlash" / "frc.csv", "nonlinear") == 2
+
+
+def _verdict_row(rows, needle: str) -> str:
+    return next(r[2] for r in rows if needle in r[2])
+
+
+def test_timing_verdicts_follow_timing_csv(paper_dir):
+    out, _ = paper_dir
+    rows = _claim_rows(out, "Sec. 4")
+    for r in _csv(out / "timing" / "timing.csv"):
+        ratio = float(r["newmark_seconds"]) / float(r["hb_seconds"])
+        assert ratio == pytest.approx(float(r["ratio_newmark_over_hb"]))
+        met = float(r["hb_error"]) <= float(r["target"]) and \
+            float(r["newmark_error"]) <= float(r["target"])
+        needle = "preset paper" if r["preset"] == "paper" else "Table 1"
+        seed = 78.84 / 13.51  # the seed: Newmark 78.84 s, IHBM 13.51 s
+        expected = (C.REPRODUCED if met and 0.5 * seed <= ratio <= 2 * seed
+                    else C.QUALITATIVE if met and ratio > 1 else C.NOT)
+        assert _verdict(rows, needle) == expected, r
+
+
 # ---- the verdict rules on constructed evidence ------------------------------------------------
 
 

@@ -11,7 +11,7 @@ import geardyn as g
 from geardyn.analysis.poincare import RecordSettings
 from geardyn.errors import ConfigError, IntegrationError, NumericalError
 from geardyn.io.config import loads_config
-from geardyn.studies.bifurcation import (
+from geardyn.studies.diagram import (
     SweepPlan,
     decode_points,
     encode_points,

@@ -91,7 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from geardyn.studies.basins import BasinPlan, default_ranges
+    from geardyn.studies.attractors import BasinPlan, default_ranges
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=not args.no_hb)
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, omega: float, ex: Any,
              out: Any) -> int:
-    from geardyn.studies.basins import run_basins
+    from geardyn.studies.attractors import run_basins
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 

@@ -226,7 +226,7 @@ def _values(args: argparse.Namespace) -> tuple[float, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from geardyn.studies.bifurcation import SweepPlan, parameter
+    from geardyn.studies.diagram import SweepPlan, parameter
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=False)
@@ -254,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _compute(args: argparse.Namespace, problem: Any, plan: Any, ex: Any, out: Any) -> int:
-    from geardyn.studies.bifurcation import run_sweep
+    from geardyn.studies.diagram import run_sweep
     from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 

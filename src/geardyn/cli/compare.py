@@ -66,7 +66,7 @@ def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.cli.solve import checked_frequency
     from geardyn.errors import NumericalError
     from geardyn.integrate import default_steps_per_period as steps_per_period
-    from geardyn.studies.comparison import MAX_SAMPLES, comparison
+    from geardyn.studies.crosscheck import MAX_SAMPLES, comparison
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem)

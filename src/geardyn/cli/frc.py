@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, figures) -> int:
-    from geardyn.studies.frc import JOURNAL, FRCOptions, check_options, frc, study_identity
+    from geardyn.studies.curves import JOURNAL, FRCOptions, check_options, frc, study_identity
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=True)

@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.io.config import resolve
-    from geardyn.studies.simulation import settings_of, simulation
+    from geardyn.studies.timeresponse import settings_of, simulation
 
     # every input is validated before the output folder is touched
     problem = resolve(preset=args.preset, config=args.config, sets=args.sets)

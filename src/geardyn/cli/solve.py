@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def checked_frequency(args: argparse.Namespace, problem) -> tuple[float, float, object]:
     """``(omega, W, basis)`` of ``--omega`` (a usage error when ``W`` is not a finite positive
     number or its highest harmonic overflows the HB matrices)."""
-    from geardyn.studies.solve import check_frequency
+    from geardyn.studies.steady import check_frequency
 
     omega = float(args.omega)
     return omega, check_frequency(problem, omega, "--omega"), problem.basis()
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, figures) -> int:
-    from geardyn.studies.solve import solve
+    from geardyn.studies.steady import solve
 
     # every input is validated before the output folder is touched
     problem = common.resolve_problem(args, solver={"samples": args.samples})

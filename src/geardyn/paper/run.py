@@ -88,9 +88,9 @@ def _finish(out: Any, result: Any, **fields: Any) -> None:
 
 def compare_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
                   force: bool) -> None:
-    """Seed Fig. 3: :func:`geardyn.studies.comparison` into ``sub``."""
+    """Seed Fig. 3: :func:`geardyn.studies.crosscheck` into ``sub``."""
     from geardyn.integrate import default_steps_per_period
-    from geardyn.studies.comparison import comparison
+    from geardyn.studies.crosscheck import comparison
 
     problem = _problem(stage.call)
     omega = float(stage.call["omega"])
@@ -107,9 +107,9 @@ def compare_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[s
 
 def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
               force: bool) -> None:
-    """Figs. 4-6(b): :func:`geardyn.studies.frc` into ``sub`` (journaled: an interrupted
+    """Figs. 4-6(b): :func:`geardyn.studies.curves` into ``sub`` (journaled: an interrupted
     stage resumes)."""
-    from geardyn.studies.frc import JOURNAL, FRCOptions, frc, study_identity
+    from geardyn.studies.curves import JOURNAL, FRCOptions, frc, study_identity
 
     problem = _problem(stage.call)
     c = {k: v for k, v in stage.call.items() if k not in ("preset", "sets")}
@@ -135,13 +135,13 @@ def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
 
 def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
                       force: bool) -> None:
-    """Figs. 4 (cross-check) and 5-7(a): :func:`geardyn.studies.bifurcation.run_sweep` into
+    """Figs. 4 (cross-check) and 5-7(a): :func:`geardyn.studies.diagram.run_sweep` into
     ``sub`` (every chunk saved as it finishes: an interrupted stage resumes)."""
     import numpy as np
 
     from geardyn.analysis.classify import ClassifyOptions
     from geardyn.analysis.poincare import RecordSettings
-    from geardyn.studies.bifurcation import SweepPlan, parameter, run_sweep
+    from geardyn.studies.diagram import SweepPlan, parameter, run_sweep
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.store import ChunkStore
 

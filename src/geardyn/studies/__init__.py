@@ -21,12 +21,12 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "solve": "geardyn.studies.solve",
-    "frc": "geardyn.studies.frc",
-    "simulation": "geardyn.studies.simulation",
-    "comparison": "geardyn.studies.comparison",
-    "bifurcation": "geardyn.studies.bifurcation",
-    "basins": "geardyn.studies.basins",
+    "solve": "geardyn.studies.steady",
+    "frc": "geardyn.studies.curves",
+    "simulation": "geardyn.studies.timeresponse",
+    "comparison": "geardyn.studies.crosscheck",
+    "bifurcation": "geardyn.studies.diagram",
+    "basins": "geardyn.studies.attractors",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -198,7 +198,7 @@ def settings_of(problem: Any, omega: float, periods: int, *, method: str = "newm
     """The validated, resolved settings of a :func:`simulation` (what identifies a run):
     bad input raises :class:`~geardyn.errors.ConfigError` naming the input (``names``)."""
     from geardyn.integrate import default_record_every, default_steps_per_period, static_equilibrium
-    from geardyn.studies.solve import check_frequency
+    from geardyn.studies.steady import check_frequency
 
     n = {**NAMES, **(names or {})}
     system = problem.system

@@ -177,7 +177,7 @@ def comparison(problem: Any, omega: float, *, tol: float = 1e-8,
     from geardyn.harmonic.basis import HarmonicBasis
     from geardyn.integrate import default_steps_per_period, simulate, steady_state
     from geardyn.io.config import as_problem
-    from geardyn.studies.solve import check_frequency
+    from geardyn.studies.steady import check_frequency
 
     problem = as_problem(problem)
     n = names or {}

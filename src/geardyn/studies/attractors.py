@@ -5,7 +5,7 @@ first, ``x1``, by default) takes the grid values ``x0`` (columns) and its veloci
 ``v0`` (rows); every other DOF starts at the static equilibrium at rest. For the 2-DOF gear
 pair that varies ``x1 = rb1 theta1 / bc`` and ``x1'`` with gear 2 at equilibrium, i.e. the
 mesh coordinate ``q = x1 - x2`` and the shaft deflection together. The default ranges are the
-static equilibrium +- 3 ``sx`` and 0 +- 3 ``sv`` (:func:`~geardyn.studies.bifurcation.
+static equilibrium +- 3 ``sx`` and 0 +- 3 ``sv`` (:func:`~geardyn.studies.diagram.
 state_scales`: ``sx`` the half gap, ``sv = sx max(W, highest natural frequency)``).
 
 Each cell is integrated past its transient and classified like a bifurcation point
@@ -45,7 +45,7 @@ from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_an
 from geardyn.errors import NumericalError, require
 from geardyn.model.system import System
 from geardyn.status import Outcome, Status
-from geardyn.studies.bifurcation import state_scales
+from geardyn.studies.diagram import state_scales
 
 #: Newmark steps aimed at per chunk of rows (~0.3 s on one core)
 CHUNK_STEPS = 20_000_000
@@ -181,7 +181,7 @@ def compute_rows(chunk: BasinChunk) -> list[Cell]:
 
 
 def encode_cells(cells: Sequence[Cell]) -> tuple[dict[str, np.ndarray], dict]:
-    from geardyn.studies.bifurcation import PointResult, encode_points
+    from geardyn.studies.diagram import PointResult, encode_points
 
     pts = [PointResult(index=c.row, value=float(c.col), run=0, W=0.0, q=c.q, dq=c.dq,
                        x_final=c.x_final, v_final=c.v_final, motion=c.motion, steps=0,
@@ -195,7 +195,7 @@ def encode_cells(cells: Sequence[Cell]) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def decode_cells(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> list[Cell]:
-    from geardyn.studies.bifurcation import decode_points
+    from geardyn.studies.diagram import decode_points
 
     pts = decode_points(arrays, meta)
     return [Cell(row=p.index, col=int(arrays["col"][k]), q=p.q, dq=p.dq,
@@ -569,7 +569,7 @@ def basins(system: System, W: float, *, grid: tuple[int, int] = (41, 41),
 
     ``grid = (n_x, n_v)`` points over ``x_range`` (absolute values of DOF ``dof``, 0-based)
     and ``v_range`` (its velocity); defaults :func:`default_ranges`. Executors and ``out``
-    as in :func:`geardyn.studies.bifurcation.bifurcation`.
+    as in :func:`geardyn.studies.diagram.bifurcation`.
     """
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.progress import Progress
