@@ -78,9 +78,10 @@ def _run(args: argparse.Namespace, figures) -> int:
     settings = {"tol": args.tol, "steps_per_period": nsp, "max_periods": args.max_periods}
     out = common.open_output(args, NAME, {"omega": omega, "preset": problem.preset,
                                           "problem": problem.document, **settings})
-    with out.guard():
+    with out.guard(), common.live_status("compare") as status:
         result = comparison(problem, omega, tol=args.tol, steps_per_period=nsp,
-                            max_periods=args.max_periods, names={"omega": "--omega"})
+                            max_periods=args.max_periods, progress=status.update,
+                            names={"omega": "--omega"})
         result.write(out, figures=figures, attrs={"command_line": common.command_line(args)})
         if not result.success:
             raise NumericalError(result.message)

@@ -72,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
             out._record(name)
         failed = [k for k, r in state["stages"].items() if r["exit"]]
         out.update(status="complete" if not failed else "failed", failed_stages=failed,
-                   seconds=time.perf_counter() - t0)
+                   seconds=time.perf_counter() - t0,
+                   timing=common.timing(time.perf_counter() - t0))
     print(f"paper: {len(state['stages'])} stages in {state['seconds']:.1f} s; "
           f"{len(failed)} failed{': ' + ', '.join(failed) if failed else ''}")
     print(f"  wrote {out.path}/report.md and report.html")

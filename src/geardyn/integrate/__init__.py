@@ -300,6 +300,7 @@ def steady_state(
     steps_per_period: int | None = None,
     options: NewmarkOptions | ReferenceOptions | None = None,
     record_orbit: bool = True,
+    progress=None,
 ) -> SteadyState:
     """Integrate until the Poincare map has converged: ``|P_k - P_{k-m}| < tol |P_k|``.
 
@@ -309,6 +310,7 @@ def steady_state(
     criterion; the work past it inside the last chunk is discarded. Returns a
     :class:`SteadyState` (``converged=False`` if ``max_periods`` was reached; it does not
     raise for that). Raises :class:`~geardyn.errors.IntegrationError` on blow-up.
+    ``progress(periods, distance)`` is called after every chunk.
     """
     _check_common(system, omega, method, options)
     require(np.isfinite(tol) and 0 < tol < 1, "tol", "in (0, 1)", tol)
@@ -346,6 +348,8 @@ def steady_state(
                     break
         x, v = raw.x_poincare[:, -1].copy(), raw.v_poincare[:, -1].copy()
         chunk = min(2 * chunk, 256)
+        if progress is not None:  # (periods so far, latest Poincare distance)
+            progress(len(P) - 1, dist[-1] if dist else float("nan"))
     wall = time.perf_counter() - t0
     k_final = hit if hit is not None else len(P) - 1
     state = P[k_final]

@@ -161,15 +161,16 @@ class Comparison(Outcome):
 
 def comparison(problem: Any, omega: float, *, tol: float = 1e-8,
                steps_per_period: int | None = None, max_periods: int = 20000,
-               names: dict[str, str] | None = None) -> Comparison:
+               progress: Any = None, names: dict[str, str] | None = None) -> Comparison:
     """Seed Fig. 3 at ``omega`` (``w1/w0`` of a gear pair, ``W`` of a generic system): the
     IHBM steady state against Newmark from rest (see the module text).
 
     ``tol``: the settling criterion of the Poincare map; ``steps_per_period``: Newmark steps
     per base period (default :func:`geardyn.integrate.default_steps_per_period`);
     ``max_periods``: give up after that many base periods (the result then has status
-    ``not_settled``). A harmonic-balance solve that does not converge raises
-    :class:`~geardyn.errors.ConvergenceError` with its residual.
+    ``not_settled``). ``progress(text)`` is told what runs (the HB solve, the Newmark
+    periods so far and the Poincare distance). A harmonic-balance solve that does not
+    converge raises :class:`~geardyn.errors.ConvergenceError` with its residual.
     """
     from threadpoolctl import threadpool_limits
 
@@ -204,6 +205,8 @@ def comparison(problem: Any, omega: float, *, tol: float = 1e-8,
             except (ArithmeticError, NumericalError):
                 pass
         steady_state(system, W, max_periods=1, steps_per_period=nsp, record_orbit=False)
+        tell = progress or (lambda text: None)
+        tell(f"harmonic balance, {basis.n_harmonics} harmonics")
         t0 = time.perf_counter()
         try:
             sol = solve_periodic(system, W, basis, options=options, raise_on_failure=False)
@@ -215,9 +218,14 @@ def comparison(problem: Any, omega: float, *, tol: float = 1e-8,
             raise ConvergenceError(f"harmonic balance did not converge ({sol.message})",
                                    residual=sol.residual, iterations=sol.iterations,
                                    where=where)
+        def periods(k: int, d: float) -> None:
+            tell(f"Newmark from rest: {k} base periods, Poincare distance {d:.2e} "
+                 f"(tol {tol:g})")
+
         t0 = time.perf_counter()
         ss = steady_state(system, W, method="newmark", tol=tol, max_periods=int(max_periods),
-                          period_multiple=m, steps_per_period=nsp, record_orbit=False)
+                          period_multiple=m, steps_per_period=nsp, record_orbit=False,
+                          progress=periods if progress is not None else None)
         t_nm = time.perf_counter() - t0
     orbit = simulate(system, W, m, x0=ss.x, v0=ss.v, steps_per_period=nsp)
     hb, nm = _aligned_tables(problem, sol, orbit, m, nsp, W)
