@@ -658,16 +658,22 @@ class _Study:
             row["omega_base"] = float(p.solution.omega)
             row["iterations"] = int(p.iterations)
             row["step"] = float(p.ds)
-            rec = {"k": key, "b": jid, "state": state_record(cont, p, n_special[0]),
-                   "row": row}
-            if period != 1:
-                rec["dir"] = int(cont.options.direction)
             mu = ([] if p.stability is None
                   else [complex(m) for m in np.asarray(p.stability.multipliers)])
-            with interrupts.deferred():  # the journal and the rows stay in step
-                rec = self._append(rec)
-                n_special[0] = len(cont.special_points)
-                rows.append(rec["row"])
+            if self.journal is not None:
+                rec = {"k": key, "b": jid, "state": state_record(cont, p, n_special[0]),
+                       "row": row}
+                if period != 1:
+                    rec["dir"] = int(cont.options.direction)
+                with interrupts.deferred():  # the journal and the rows stay in step
+                    # the row as read back: a resumed run restores exactly these bytes
+                    row = self.journal.append(rec)["row"]
+                    n_special[0] = len(cont.special_points)
+                    rows.append(row)
+                    mults.append(mu)
+                    self.computed += 1
+            else:
+                rows.append(row)
                 mults.append(mu)
                 self.computed += 1
             if self.progress is not None:
