@@ -278,3 +278,38 @@ def test_frc_generic_system_with_two_elements_adds_their_columns(tmp_path):
     assert float(r["q2_max"]) == pytest.approx(q2.max(), abs=1e-6)
     assert float(r["q2_min"]) == pytest.approx(q2.min(), abs=1e-6)
     assert float(r["q_max"]) == pytest.approx(sol.q(t, 0).max(), abs=1e-6)
+
+
+def test_frc_at_writes_every_coexisting_solution(tmp_path):
+    """--at: one row per crossing of the curve with the value: the preset paper has three
+    solutions at omega = 0.3 (inside the hysteresis loop: stable, unstable, stable), each
+    solved exactly; checked against independent HB solves started from the branch."""
+    import numpy as np
+
+    import geardyn as g
+
+    out = tmp_path / "at"
+    assert main(["frc", "--preset", "paper", "--from", "0.2", "--to", "0.45", "--at",
+                 "0.3,0.22", "--out", str(out)]) == 0
+    rows = read_csv(out / "at.csv")
+    at3 = [r for r in rows if float(r["omega"]) == 0.3]
+    assert len(at3) == 3 and sorted(r["stable"] for r in at3) == ["0", "1", "1"]
+    assert len([r for r in rows if float(r["omega"]) == 0.22]) == 1
+    header = list(rows[0])
+    assert header[:len(read_csv(out / "frc.csv")[0])] == list(read_csv(out / "frc.csv")[0])
+    assert header[-4:] == ["mu1_abs", "mu2_abs", "mu3_abs", "mu4_abs"]
+    for r in at3:
+        mu = [float(r[f"mu{k}_abs"]) for k in range(1, 5)]
+        assert mu == sorted(mu, reverse=True) and mu[0] == float(r["max_multiplier"])
+        assert (mu[0] < 1) == (r["stable"] == "1")
+    gs = g.preset("paper").to_system()
+    W = gs.base_frequency(0.3)
+    branch = g.frequency_response(gs.system, gs.base_frequency(0.2), gs.base_frequency(0.45),
+                                  15)
+    lam = branch.lam
+    found = []
+    for i in np.nonzero((lam[:-1] - W) * (lam[1:] - W) < 0)[0]:
+        sol = g.solve_periodic(gs.system, W, 15, initial=branch.points[int(i)].solution)
+        found.append(sol.amplitude())
+    assert len(found) == 3
+    assert sorted(found) == pytest.approx(sorted(float(r["amplitude"]) for r in at3), rel=1e-9)

@@ -15,12 +15,16 @@ Trace the periodic steady states from --from to --to by pseudo-arclength continu
 harmonic balance solution (through every turning point), with the Floquet multipliers of every
 point (exact monodromy of the piecewise-linear flow), and write to --out DIR:
   frc.csv      one row per point: omega,omega_mesh,amplitude,q_max,q_min,q_mean,rms_dte_m,
-               stable,impact,max_multiplier,branch (with --param NAME a leading NAME column;
+               stable,impact,max_multiplier,branch,period,omega_base,iterations,step
+               (with --param NAME a leading NAME column;
                with --family a column for the family value; with --compare-linear a 'curve'
                column, nonlinear or linear)
   points.json  special points (fold, period_doubling, neimark_sacker, branch_point, grazing:
                kind, omega, located or only bracketed, multipliers), jump frequencies of up-
                and down-sweeps, and why each branch stopped
+  at.csv       (with --at V1,V2,...) one row per crossing of the traced curves with each
+               value: every coexisting solution found there, solved exactly, the frc.csv
+               columns plus the Floquet moduli mu1_abs, mu2_abs, ... (decreasing)
   frc.png      the curves: stable solid, unstable dashed, colour = impact regime, special
                points marked;  frc.nc  the dataset;  config.toml, run.json
 Units: omega = w1/w0 (dimensionless rotational frequency of gear 1) for a gear pair, W for a
@@ -50,6 +54,16 @@ def _family(text: str) -> tuple[str, list[float]]:
     return name, vals
 
 
+def _values(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be numbers V1,V2,... (got {text!r})") from None
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"must be finite numbers V1,V2,... (got {text!r})")
+    return vals
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--from", dest="start", metavar="W1", type=common.finite_float,
                         required=True, help="start of the range (omega, dimensionless; or the "
@@ -75,6 +89,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--period-doubling", action="store_true",
                         help="at every located period-doubling point, switch to the period-2 "
                         "branch (base frequency W/2) and continue it (rows with period = 2)")
+    parser.add_argument("--at", metavar="V1,V2,...", type=_values,
+                        help="solve every crossing of the traced curves with these values of "
+                        "the continuation parameter (omega, or --param's unit): all coexisting "
+                        "solutions found there, with the Floquet moduli, in at.csv")
     parser.add_argument("--no-stability", action="store_true",
                         help="skip the Floquet multipliers (faster; stable column empty)")
     common.add_problem_options(parser)
@@ -101,7 +119,7 @@ def _run(args: argparse.Namespace, figures) -> int:
     options = FRCOptions(args.start, args.stop, args.param, args.omega,
                          (args.family[0], tuple(args.family[1])) if args.family else None,
                          args.compare_linear, args.period_doubling, args.max_points,
-                         args.step, args.max_step, not args.no_stability)
+                         args.step, args.max_step, not args.no_stability, args.at or ())
     check_options(problem, options, OPTION_NAMES)  # before the output folder is touched
     out = common.open_output(args, NAME, study_identity(problem, options))
     attrs = {"command_line": common.command_line(args)}
@@ -110,7 +128,8 @@ def _run(args: argparse.Namespace, figures) -> int:
                      family=options.family, compare_linear=args.compare_linear,
                      period_doubling=args.period_doubling, max_points=args.max_points,
                      step=args.step, max_step=args.max_step,
-                     stability=not args.no_stability, journal=out.file(JOURNAL),
+                     stability=not args.no_stability, at=args.at or (),
+                     journal=out.file(JOURNAL),
                      progress=lambda e: status.update(_describe(e)), names=OPTION_NAMES)
         result.write(out, figures=figures, attrs=attrs)
         if result.status.value == "interrupted":

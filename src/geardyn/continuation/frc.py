@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -40,10 +41,36 @@ class Branch(Outcome):
     parameter: str = "omega"
     meta: dict = field(default_factory=dict, compare=False)
     status: Status = Status.SUCCESS
+    #: the driver that traced the branch (its problem, options and stability function), for
+    #: solving more points on it (:meth:`at`); ``None`` for a branch rebuilt from files
+    driver: Any = field(default=None, repr=False, compare=False)
 
     @property
     def message(self) -> str:
         return self.stop_reason
+
+    def at(self, lam: float) -> list[BranchPoint]:
+        """The points of the branch at ``lam`` exactly: one per crossing of the traced curve
+        with ``lam`` (every coexisting solution it passes there), each solved by a
+        fixed-``lam`` corrector from the interpolated neighbours (located to the solver's
+        tolerance) with its stability. A crossing whose corrector fails is left out (the
+        curve is still bracketed there by its two points)."""
+        cont = self.driver
+        if cont is None:
+            raise ValueError("at: the branch has no driver (rebuilt from saved files)")
+        out: list[BranchPoint] = []
+        pts = self.points
+        for i, p in enumerate(pts):
+            if p.lam == lam:
+                out.append(p)
+                continue
+            if i + 1 < len(pts):
+                q = pts[i + 1]
+                if (p.lam - lam) * (q.lam - lam) < 0:
+                    r = cont._point_on_bound(p, q, float(lam))
+                    if r is not None:
+                        out.append(r)
+        return out
 
     @property
     def lam(self) -> np.ndarray:
@@ -116,7 +143,7 @@ def trace(
         if on_point is not None:
             on_point(p)
     return Branch(tuple(cont.points), tuple(cont.special_points), cont.stop_reason, parameter,
-                  status=cont.status)
+                  status=cont.status, driver=cont)
 
 
 def default_options(lam_from: float, lam_to: float, **overrides) -> ContinuationOptions:

@@ -122,4 +122,4 @@ def _follow(cont: Continuation, direction: int, meta: dict, on_state) -> Branch:
                 break
     return Branch(tuple(cont.points), tuple(cont.special_points),
                   reason or cont.stop_reason, "omega", meta={**meta, "direction": direction},
-                  status=Status.SUCCESS if reason else cont.status)
+                  status=Status.SUCCESS if reason else cont.status, driver=cont)

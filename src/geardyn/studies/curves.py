@@ -75,6 +75,9 @@ class FRCOptions:
     step: float | None = None
     max_step: float | None = None
     stability: bool = True
+    #: values of the continuation parameter at which every crossing of the traced curves
+    #: is solved exactly (``at.csv``)
+    at: tuple[float, ...] = ()
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready description (the run fingerprint hashes it)."""
@@ -83,7 +86,8 @@ class FRCOptions:
                 "family": [self.family[0], list(self.family[1])] if self.family else None,
                 "compare_linear": self.compare_linear, "max_points": self.max_points,
                 "period_doubling": self.period_doubling, "step": self.step,
-                "max_step": self.max_step, "stability": self.stability}
+                "max_step": self.max_step, "stability": self.stability,
+                **({"at": list(self.at)} if self.at else {})}
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,7 @@ class CurveResult:
     status: Status = Status.SUCCESS
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)  # e.g. a period-2 switch that failed
+    at_rows: list[dict] = field(default_factory=list)  # the solutions at options.at
 
 
 # -- the result ---------------------------------------------------------------------------------
@@ -216,6 +221,22 @@ class FrequencyResponse(Outcome):
                     names.append(k)
         return {n: [r.get(n) for r in rows] for n in names}
 
+    def at_table(self) -> dict[str, list]:
+        """``at.csv``: one row per crossing of a traced curve with each value of
+        ``options.at`` (every coexisting solution the run found there, solved exactly), in
+        the columns of ``frc.csv`` plus the Floquet multipliers' moduli ``mu1_abs, mu2_abs,
+        ...`` in decreasing order."""
+        rows = [r for c in self.curves for r in c.at_rows]
+        names = list(dict.fromkeys(self.lead_columns + list(COLUMNS)))
+        for r in rows:
+            for k in r:
+                if k not in names and not k.startswith("mu"):
+                    names.append(k)
+        width = max((int(k[2:].split("_")[0]) for r in rows for k in r if k.startswith("mu")),
+                    default=0)
+        names += [f"mu{i}_abs" for i in range(1, width + 1)]
+        return {n: [r.get(n) for r in rows] for n in names}
+
     def points(self) -> dict[str, Any]:
         """The ``points.json`` document: special points, jumps, stop reasons, figure
         settings and provenance."""
@@ -307,6 +328,8 @@ class FrequencyResponse(Outcome):
         if self.status is Status.INTERRUPTED:
             return written
         wait = schedule(out, figures, "frc.png", figure, cols, points)
+        if self.options.at:
+            written.append(out.write_csv("at.csv", self.at_table()))
         written.append(out.write_text("config.toml", self.problem.to_toml()))
         written.append(out.write_netcdf("frc.nc", self.dataset_spec(attrs)))
         written += wait()
@@ -406,7 +429,8 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
         omega: float | None = None, family: tuple[str, Sequence[float]] | None = None,
         compare_linear: bool = False, period_doubling: bool = False, max_points: int = 1000,
         step: float | None = None, max_step: float | None = None, stability: bool = True,
-        journal: str | Path | None = None, progress: Callable[[dict], None] | None = None,
+        at: Sequence[float] = (), journal: str | Path | None = None,
+        progress: Callable[[dict], None] | None = None,
         names: dict[str, str] | None = None) -> FrequencyResponse:
     """Amplitude-frequency curves of ``problem`` from ``start`` to ``stop``.
 
@@ -417,7 +441,9 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
     ``param`` (a gear parameter in SI units, or a config key path of a generic system) at
     the fixed ``omega``. ``family = (name, values)``: one curve per value; ``compare_linear``:
     also the curve without backlash; ``period_doubling``: at every located period-doubling
-    point, switch to the period-2 branch (base ``W/2``) and trace it. ``journal``: resume
+    point, switch to the period-2 branch (base ``W/2``) and trace it. ``at``: values (of
+    ``omega``, or of ``param``) where every crossing of the traced curves is solved exactly
+    (``at.csv``: all coexisting solutions found there, with their multipliers). ``journal``: resume
     file (see the module text). ``progress(event)`` is called after every point with a dict
     (``curve``, ``curves``, ``label``, ``branch``, ``value``, ``points``, ``special``).
     ``names`` renames the inputs in error messages (the command line passes its options).
@@ -437,7 +463,8 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
     o = FRCOptions(float(start), float(stop), param, None if omega is None else float(omega),
                    fam, bool(compare_linear), bool(period_doubling), int(max_points),
                    None if step is None else float(step),
-                   None if max_step is None else float(max_step), bool(stability))
+                   None if max_step is None else float(max_step), bool(stability),
+                   tuple(float(v) for v in at))
     check_options(problem, o, names or {})
     study = _Study(problem, o, journal, progress)
     study.names = {**NAMES, **(names or {})}
@@ -596,6 +623,8 @@ class _Study:
             curve.branches += self._period_doubled(branch, copt, ctx)
         for branch_id, period, br in curve.branches:
             self._collect(curve, br, branch_id, period, ctx)
+        if o.at:
+            self._solutions_at(curve, ctx)
         curve.stop_reason = "; ".join(f"branch {b_id}: {br.stop_reason}"
                                       for b_id, _, br in curve.branches)
         bad = [br for _, _, br in curve.branches[:1] if not br.status.success]
@@ -721,6 +750,30 @@ class _Study:
             ends.append(b2.points[-1].lam)
             out.append((branch_id, 2, b2))
         return out
+
+    def _solutions_at(self, curve: CurveResult, ctx: dict) -> None:
+        """Every crossing of the curve's branches with the values of ``options.at``."""
+        from geardyn.analysis.measures import solution_row
+
+        o, fmap = self.o, ctx["fmap"]
+        dte = self.problem.gear.dte_scale if self.problem.gear is not None else None
+        for value in o.at:
+            lam = fmap.base(value) if o.param == "omega" else value
+            for branch_id, period, br in curve.branches:
+                for p in br.at(lam):
+                    omega = value if o.param == "omega" else o.omega
+                    row = {o.param: value} if o.param != "omega" else {}
+                    row.update(curve.spec.label)
+                    row.update(solution_row(p.solution, omega=omega,
+                                            omega_mesh=fmap.mesh(omega), dte_scale=dte,
+                                            stability=p.stability, branch=branch_id))
+                    row.update(period=period, omega_base=float(p.solution.omega),
+                               iterations=int(p.iterations), step=float(p.ds))
+                    if p.stability is not None:
+                        mu = np.sort(np.abs(np.asarray(p.stability.multipliers)))[::-1]
+                        for k, m in enumerate(mu, 1):
+                            row[f"mu{k}_abs"] = float(m)
+                    curve.at_rows.append(row)
 
     def _collect(self, curve: CurveResult, br, branch_id: str, period: int, ctx: dict) -> None:
         o = self.o
