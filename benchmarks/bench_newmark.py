@@ -10,11 +10,13 @@ Poincare samples stored; the median wall time of the compiled call gives steps/s
 BLAS is pinned to one thread (the kernels use none, the set-up does).
 
 Arithmetic of one step of the scalar 2-DOF kernel, counted from its source
-(``geardyn.integrate.newmark._run_scalar2``): per distinct harmonic, the phase rotation (6 flops)
-and the forcing / offset update (12); the right side (24); the element deflection (4); per
-contact-state trial about 18 (two 2x2 products 6, the gap term 6, the new deflection 4, the
-test 2); the Newmark update (14). ``60 + 18 nh + 18 (trials - 1)`` flops: 96 for the seed
-pair with torque fluctuation (``nh = 2``: harmonics 1 and 20, 1.005 trials per step).
+(``kernel_2dof`` in ``geardyn.integrate._kernels``): the forcing and offset read from the
+excitation table (no flops: the phase rotation runs once per period of the table, in
+``prepare``); the right side (24); the element deflection (4); per contact-state trial about
+18 (two 2x2 products 6, the gap term 6, the new deflection 4, the test 2); the Newmark update
+(14). ``60 + 18 (trials - 1)`` flops: 60 for the seed pair (1.005 trials per step). Kernels
+before the table also rotated the phases in the step: ``18 nh`` more (``nh = 2`` with torque
+fluctuation: harmonics 1 and 20).
 
 Machine references, measured in the same run (numba, ``fastmath={"contract"}`` like the
 kernel):
@@ -25,7 +27,9 @@ kernel):
   the element in contact all the time, every quantity in a register, no branch, no store):
   94 flops with the same dependency chain ``x, v, a -> r -> dx -> x``, so its ns/step is what
   the arithmetic of a step costs on this core. The kernel's ``fraction of reference`` is
-  that time over the kernel's (1 = no overhead beyond the arithmetic).
+  that time over the kernel's (1 = no overhead beyond the arithmetic). The reference keeps
+  the phase rotation in its step (36 of its 94 flops), as the kernels did before the
+  excitation table, so the fraction stays comparable with earlier results and can exceed 1.
 
 Each repeat of a kernel is followed by the reference over the same number of steps, and the
 fraction is the median of the per-repeat ratios, so a change of the machine's load hits both
@@ -47,7 +51,9 @@ from numba import njit
 
 from geardyn import GearPair
 from geardyn.integrate import NewmarkOptions, static_equilibrium
-from geardyn.integrate.newmark import _entries2, _newmark_coefficients, prepare, run_newmark
+from geardyn.integrate._kernel_parts import entries2 as _entries2
+from geardyn.integrate._kernel_parts import newmark_coefficients as _newmark_coefficients
+from geardyn.integrate.newmark import prepare, run_newmark
 from geardyn.integrate.response import RecordPlan
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -172,7 +178,7 @@ def bench(label: str, system, omega: float, periods: int, repeats: int, kernel: 
     rate = steps / med
     trials = raw.stats["state_iterations"] / steps
     nh = int(pr.ex.harmonics.size)
-    flops = 60 + 18 * nh + 18 * (trials - 1.0)
+    flops = 60 + 18 * (trials - 1.0)
     return {"label": label, "kernel": pr.kernel, "steps_per_period": pr.nsp, "harmonics": nh,
             "steps": int(steps), "median_s": med, "steps_per_s": rate, "ns_per_step": 1e9 / rate,
             "cpu_ns_per_step": statistics.median(cpus) / steps * 1e9,
