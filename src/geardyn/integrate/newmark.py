@@ -241,6 +241,8 @@ def run_newmark(
         x_poi=x_poi, v_poi=v_poi, u_ext=np.zeros((2, ex.n_elements)), log_growth=none,
         counters=counters)
     wall = time.perf_counter() - t0
+    if n_periods == 0:  # no period, no recorded window: the start is the only Poincare sample
+        x_poi[:, 0], v_poi[:, 0] = x0, v0
     if status != STATUS_OK:
         raise IntegrationError(
             f"Newmark solution blew up (|x| > {options.max_abs:g} or non-finite)",
