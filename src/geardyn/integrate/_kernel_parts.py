@@ -179,69 +179,51 @@ def assemble(s, kk, load, coord, A0, Aw):
                     Aw[i, j] += li * coord[e, j]
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
-def state_index(s):
-    """Index of the contact states ``s`` among the ``3**n_el`` precomputed inverses."""
-    idx = 0
-    mult = 1
-    for e in range(s.size):
-        idx += (s[e] + 1) * mult
-        mult *= 3
-    return idx
-
-
-@njit(cache=True, fastmath=FMA, inline="always")
-def increment(s, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw, dx):
-    """Increment ``dx`` for contact states ``s`` (``rhs``, ``Aw`` scratch)."""
-    n = r0.size
-    for i in range(n):
-        rhs[i] = r0[i]
-    for e in range(s.size):
-        if s[e] != 0:
-            c = kk[e] * (un[e] - s[e] * gap[e])
-            for i in range(n):
-                rhs[i] -= c * load[e, i]
-    if varying:
-        assemble(s, kk, load, coord, A0, Aw)
-        solve_small(Aw, rhs, dx)
-    else:
-        idx = state_index(s)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += Ainv[idx, i, j] * rhs[j]
-            dx[i] = acc
-
-
-@njit(cache=True, fastmath=FMA, inline="always")
-def new_deflections(un, coord, dx, unew):
-    """``unew = un + w . dx``."""
-    for e in range(un.size):
-        acc = un[e]
-        for j in range(dx.size):
-            acc += coord[e, j] * dx[j]
-        unew[e] = acc
-
-
 @njit(cache=True, fastmath=FMA)
 def fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs, Aw, dx,
              unew, s_try, best_s, best_dx):
     """Every state combination in turn: the first consistent one, else the least inconsistent
     (a cycle of the state iteration, rare and only near kinks). Sets ``s``, ``dx`` and
-    ``unew``; returns True if no combination was consistent."""
+    ``unew``; returns True if no combination was consistent. (Written out: as four inlined
+    helpers it compiled 0.6 s slower.)"""
     n = r0.size
     ne = s.size
     best = np.inf
-    for comb in range(3**ne):
+    n_comb = 1
+    for _ in range(ne):
+        n_comb *= 3
+    for comb in range(n_comb):
         cc = comb
+        idx = 0  # of the inverse of s_try (as in the kernels: digit e is s_e + 1)
+        mult = 1
         for e in range(ne):
             s_try[e] = cc % 3 - 1
+            idx += (s_try[e] + 1) * mult
+            mult *= 3
             cc //= 3
-        increment(s_try, varying, Ainv, A0, load, coord, kk, gap, r0, un, rhs, Aw, dx)
-        new_deflections(un, coord, dx, unew)
+        for i in range(n):
+            rhs[i] = r0[i]
+        for e in range(ne):
+            if s_try[e] != 0:
+                c = kk[e] * (un[e] - s_try[e] * gap[e])
+                for i in range(n):
+                    rhs[i] -= c * load[e, i]
+        if varying:
+            assemble(s_try, kk, load, coord, A0, Aw)
+            solve_small(Aw, rhs, dx)
+        else:
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += Ainv[idx, i, j] * rhs[j]
+                dx[i] = acc
         worst = -np.inf
         for e in range(ne):
-            worst = max(worst, violation(unew[e], s_try[e], gap[e]) - state_tol[e])
+            acc = un[e]
+            for j in range(n):
+                acc += coord[e, j] * dx[j]
+            unew[e] = acc
+            worst = max(worst, violation(acc, s_try[e], gap[e]) - state_tol[e])
         if worst < best:
             best = worst
             for i in range(n):
@@ -254,7 +236,10 @@ def fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
         dx[i] = best_dx[i]
     for e in range(ne):
         s[e] = best_s[e]
-    new_deflections(un, coord, dx, unew)
+        acc = un[e]
+        for j in range(n):
+            acc += coord[e, j] * dx[j]
+        unew[e] = acc
     return best > 0.0
 
 

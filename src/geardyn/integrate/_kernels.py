@@ -25,12 +25,13 @@ a chain of fused multiply-adds; :func:`newmark_any` handles any system with arra
 the two would cost far more than 10 % (the generic loop on the seed pair, same run: 24-25 M
 steps/s against 87-93 M, ``benchmarks/bench_newmark.py``), so both stay.
 
-The tangent map. In the 2-DOF loop it is compiled in or out (:data:`tangent_2dof`,
-:data:`newmark_2dof`, one source: ``_family_2dof``): as a run-time flag its six variables take
-registers the step needs, and the step spills (same run: 0.84 against 1.01 of the benchmark's
-reference). The generic loop keeps its arrays in memory anyway, so there it is a run-time flag
-(same run: 0.27-0.30 of the reference with the flag off or the tangent code removed), and one
-compiled loop instead of two saves the compilation of the largest kernel.
+The tangent map is compiled in or out of each loop (one source each, ``_family_2dof`` and
+``_family_any``: :data:`newmark_2dof`, :data:`tangent_2dof`, :data:`newmark_any`,
+:data:`tangent_any`; numba prunes the branches on the closure's constant). In the 2-DOF loop a
+run-time flag would cost speed: the six tangent variables take registers the step needs and
+the step spills (same run: 0.84 against 1.01 of the benchmark's reference). In the generic
+loop it costs none (0.27-0.30 either way) but compilation: the first ``geardyn simulate`` of a
+generic system compiled 13.4 s with the tangent code in its loop, 8.6 s without.
 
 Why the common path of a step calls nothing. A call to another compiled function from a step
 loop stays a real call unless LLVM inlines it, and whether it does depends on the target CPU's
@@ -266,203 +267,140 @@ def _family_2dof(tangent: bool):
     return kernel_2dof
 
 
-@njit(cache=True, fastmath=FMA)
-def newmark_any(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv, varying, load,
-                coord, k0, gap, table, state_tol, max_iter, max_abs, tangent, rec_start,
-                rec_stride, x_rec, v_rec, qvec, q_stride, q_smp, dq_smp, x_poi, v_poi, u_ext,
-                log_growth, counters):
-    """Any system (module docstring): ``3**n_el`` precomputed inverses ``Ainv``, or with
-    ``varying`` element stiffness ``A_s`` assembled from ``A0`` and solved per trial.
+def _family_any(tangent: bool):
+    """The loop for any system with its tangent map compiled in (``tangent``) or out."""
 
-    ``tangent`` is a run-time flag here: the arrays live in memory either way, and one loop
-    instead of two halves the compilation of this, the largest kernel.
-    """
-    n = x0.size
-    ne = gap.size
-    a1, a4, a5 = newmark_coefficients(dt)
-    last = nsp - 1  # the table row of phase 0
-    # scratch: np.empty only (every other allocator is one more function for numba to compile)
-    x = np.empty(n)
-    v = np.empty(n)
-    a = np.empty(n)
-    kk = np.empty(ne)
-    r0 = np.empty(n)
-    rhs = np.empty(n)
-    Aw = np.empty((n, n))
-    dx = np.empty(n)
-    un = np.empty(ne)
-    unew = np.empty(ne)
-    s = np.empty(ne, dtype=np.int64)
-    s_try = np.empty(ne, dtype=np.int64)
-    best_dx = np.empty(n)
-    best_s = np.empty(ne, dtype=np.int64)
-    tx = np.empty(n)
-    tv = np.empty(n)
-    ta = np.empty(n)
-    ty = np.empty(n)
-    te = np.empty(n)
-    umin = np.empty(ne)
-    umax = np.empty(ne)
-    u_prev = np.empty(ne)
-    kk_prev = np.empty(ne)
-    s_prev = np.empty(ne, dtype=np.int64)
-    k_mid = np.empty(ne)
-    s_mid = np.empty(ne, dtype=np.int64)
-    cuts = np.empty(2 * ne + 2)
-    for i in range(n):
-        x[i] = x0[i]
-        v[i] = v0[i]
-        tx[i] = 1.0 / math.sqrt(2.0 * n)  # the tangent starts as (1, ..., 1) / sqrt(2 n)
-        tv[i] = 1.0 / math.sqrt(2.0 * n)
-        ta[i] = 0.0
-    for e in range(ne):
-        kk[e] = k0[e]
-        s[e] = 0
-        s_prev[e] = 0
-
-    initial_state(x, v, table, C, K, Minv, coord, gap, load, r0, kk, s, u_prev, a)
-    for e in range(ne):
-        kk_prev[e] = kk[e]
-    if tangent:
-        tangent_accel(s, kk, C, K, Minv, load, coord, tx, tv, ta, ty)
-
-    n_x = x_rec.shape[1]
-    slot = 0
-    next_rec = rec_start if n_x > 0 else -1  # -1: nothing (more) to store
-    if next_rec == 0:
+    @njit(cache=True, fastmath=FMA)
+    def kernel_any(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv, varying, load,
+                   coord, k0, gap, table, state_tol, max_iter, max_abs, rec_start, rec_stride,
+                   x_rec, v_rec, qvec, q_stride, q_smp, dq_smp, x_poi, v_poi, u_ext, log_growth,
+                   counters):
+        """Any system (module docstring): ``3**n_el`` precomputed inverses ``Ainv``, or with
+        ``varying`` element stiffness ``A_s`` assembled from ``A0`` and solved per trial."""
+        n = x0.size
+        ne = gap.size
+        a1, a4, a5 = newmark_coefficients(dt)
+        last = nsp - 1  # the table row of phase 0
+        # scratch: np.empty only (every other allocator is one more function for numba to compile)
+        x = np.empty(n)
+        v = np.empty(n)
+        a = np.empty(n)
+        kk = np.empty(ne)
+        r0 = np.empty(n)
+        rhs = np.empty(n)
+        Aw = np.empty((n, n))
+        dx = np.empty(n)
+        un = np.empty(ne)
+        unew = np.empty(ne)
+        s = np.empty(ne, dtype=np.int64)
+        s_try = np.empty(ne, dtype=np.int64)
+        best_dx = np.empty(n)
+        best_s = np.empty(ne, dtype=np.int64)
+        tx = np.empty(n)
+        tv = np.empty(n)
+        ta = np.empty(n)
+        ty = np.empty(n)
+        te = np.empty(n)
+        umin = np.empty(ne)
+        umax = np.empty(ne)
+        u_prev = np.empty(ne)
+        kk_prev = np.empty(ne)
+        s_prev = np.empty(ne, dtype=np.int64)
+        k_mid = np.empty(ne)
+        s_mid = np.empty(ne, dtype=np.int64)
+        cuts = np.empty(2 * ne + 2)
         for i in range(n):
-            x_rec[i, 0] = x[i]
-            v_rec[i, 0] = v[i]
-        slot = 1
-        next_rec = rec_stride if slot < n_x else -1
-    n_q = q_smp.size
-    per_q = nsp // q_stride
+            x[i] = x0[i]
+            v[i] = v0[i]
+            tx[i] = 1.0 / math.sqrt(2.0 * n)  # the tangent starts as (1, ..., 1) / sqrt(2 n)
+            tv[i] = 1.0 / math.sqrt(2.0 * n)
+            ta[i] = 0.0
+        for e in range(ne):
+            kk[e] = k0[e]
+            s[e] = 0
+            s_prev[e] = 0
 
-    iters = 0
-    fallbacks = 0
-    unresolved = 0
-    step = 0
-    status = STATUS_OK
-    for p in range(n_warm + n_rec):
-        rec = p >= n_warm
-        pr = p - n_warm
-        if p == n_warm:
+        initial_state(x, v, table, C, K, Minv, coord, gap, load, r0, kk, s, u_prev, a)
+        for e in range(ne):
+            kk_prev[e] = kk[e]
+        if tangent:
+            tangent_accel(s, kk, C, K, Minv, load, coord, tx, tv, ta, ty)
+
+        n_x = x_rec.shape[1]
+        slot = 0
+        next_rec = rec_start if n_x > 0 else -1  # -1: nothing (more) to store
+        if next_rec == 0:
             for i in range(n):
-                x_poi[i, 0] = x[i]
-                v_poi[i, 0] = v[i]
-            for e in range(ne):  # deflections at the window start (phase 0)
-                u = -table[last, n + e]
-                for j in range(n):
-                    u += coord[e, j] * x[j]
-                umin[e] = u
-                umax[e] = u
-        next_q = 0 if rec and n_q > 0 else -1
-        q_slot = pr * per_q
-        for jstep in range(nsp):
-            if jstep == next_q:
-                qa = 0.0
-                qb = 0.0
+                x_rec[i, 0] = x[i]
+                v_rec[i, 0] = v[i]
+            slot = 1
+            next_rec = rec_stride if slot < n_x else -1
+        n_q = q_smp.size
+        per_q = nsp // q_stride
+
+        iters = 0
+        fallbacks = 0
+        unresolved = 0
+        step = 0
+        status = STATUS_OK
+        for p in range(n_warm + n_rec):
+            rec = p >= n_warm
+            pr = p - n_warm
+            if p == n_warm:
                 for i in range(n):
-                    qa += qvec[i] * x[i]
-                    qb += qvec[i] * v[i]
-                q_smp[q_slot] = qa
-                dq_smp[q_slot] = qb
-                q_slot += 1
-                next_q += q_stride
-            step += 1
-            # -- right side and deflections at tau_{n+1}
-            for i in range(n):
-                acc = table[jstep, i]
-                for j in range(n):
-                    acc += P2[i, j] * v[j] + M[i, j] * a[j] - K[i, j] * x[j]
-                r0[i] = acc
-            for e in range(ne):
-                u = -table[jstep, n + e]
-                for j in range(n):
-                    u += coord[e, j] * x[j]
-                un[e] = u
-                if varying:
-                    kk[e] = table[jstep, n + ne + e]
-            if tangent:
-                for e in range(ne):
-                    s_prev[e] = s[e]
-            # -- contact-state iteration from the previous step's states
-            ok = False
-            for _ in range(max_iter):
-                iters += 1
-                for i in range(n):
-                    rhs[i] = r0[i]
-                for e in range(ne):
-                    if s[e] != 0:
-                        c = kk[e] * (un[e] - s[e] * gap[e])
-                        for i in range(n):
-                            rhs[i] -= c * load[e, i]
-                if varying:
-                    # A_s assembled and solved (O(n^3) per trial: the calls cost little here)
-                    assemble(s, kk, load, coord, A0, Aw)
-                    solve_small(Aw, rhs, dx)
-                else:
-                    idx = 0
-                    mult = 1
-                    for e in range(ne):
-                        idx += (s[e] + 1) * mult
-                        mult *= 3
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(n):
-                            acc += Ainv[idx, i, j] * rhs[j]
-                        dx[i] = acc
-                ok = True
-                for e in range(ne):
-                    acc = un[e]
+                    x_poi[i, 0] = x[i]
+                    v_poi[i, 0] = v[i]
+                for e in range(ne):  # deflections at the window start (phase 0)
+                    u = -table[last, n + e]
                     for j in range(n):
-                        acc += coord[e, j] * dx[j]
-                    unew[e] = acc
-                    b = gap[e]
-                    if s[e] > 0:
-                        viol = b - acc
-                    elif s[e] < 0:
-                        viol = acc + b
-                    else:
-                        viol = abs(acc) - b
-                    if viol > state_tol[e]:
-                        ok = False
-                if ok:
-                    break
-                for e in range(ne):
-                    s[e] = 1 if unew[e] > gap[e] else (-1 if unew[e] < -gap[e] else 0)
-            if not ok:
-                fallbacks += 1
-                if fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
-                            Aw, dx, unew, s_try, best_s, best_dx):
-                    unresolved += 1
-            # -- tangent
-            if tangent:
-                kink = False
-                for e in range(ne):
-                    if s[e] != s_prev[e]:
-                        kink = True
-                if kink:
-                    # a kink inside the step: linearise piece by piece (.tangent)
-                    kink_tangent(u_prev, unew, s_prev, s, gap, kk_prev, kk, dt, M, C, K, Minv,
-                                 load, coord, tx, tv, ta, Aw, ty, te, k_mid, s_mid, cuts)
-                else:
+                        u += coord[e, j] * x[j]
+                    umin[e] = u
+                    umax[e] = u
+            next_q = 0 if rec and n_q > 0 else -1
+            q_slot = pr * per_q
+            for jstep in range(nsp):
+                if jstep == next_q:
+                    qa = 0.0
+                    qb = 0.0
                     for i in range(n):
-                        acc = 0.0
-                        for j in range(n):
-                            acc += P2[i, j] * tv[j] + M[i, j] * ta[j] - K[i, j] * tx[j]
-                        ty[i] = acc
+                        qa += qvec[i] * x[i]
+                        qb += qvec[i] * v[i]
+                    q_smp[q_slot] = qa
+                    dq_smp[q_slot] = qb
+                    q_slot += 1
+                    next_q += q_stride
+                step += 1
+                # -- right side and deflections at tau_{n+1}
+                for i in range(n):
+                    acc = table[jstep, i]
+                    for j in range(n):
+                        acc += P2[i, j] * v[j] + M[i, j] * a[j] - K[i, j] * x[j]
+                    r0[i] = acc
+                for e in range(ne):
+                    u = -table[jstep, n + e]
+                    for j in range(n):
+                        u += coord[e, j] * x[j]
+                    un[e] = u
+                    if varying:
+                        kk[e] = table[jstep, n + ne + e]
+                if tangent:
+                    for e in range(ne):
+                        s_prev[e] = s[e]
+                # -- contact-state iteration from the previous step's states
+                ok = False
+                for _ in range(max_iter):
+                    iters += 1
+                    for i in range(n):
+                        rhs[i] = r0[i]
                     for e in range(ne):
                         if s[e] != 0:
-                            c = 0.0
-                            for j in range(n):
-                                c += coord[e, j] * tx[j]
-                            c *= kk[e]
+                            c = kk[e] * (un[e] - s[e] * gap[e])
                             for i in range(n):
-                                ty[i] -= c * load[e, i]
+                                rhs[i] -= c * load[e, i]
                     if varying:
+                        # A_s assembled and solved (O(n^3) per trial: the calls cost little here)
                         assemble(s, kk, load, coord, A0, Aw)
-                        solve_small(Aw, ty, te)
+                        solve_small(Aw, rhs, dx)
                     else:
                         idx = 0
                         mult = 1
@@ -472,65 +410,131 @@ def newmark_any(x0, v0, dt, nsp, n_warm, n_rec, M, C, K, Minv, P2, A0, Ainv, var
                         for i in range(n):
                             acc = 0.0
                             for j in range(n):
-                                acc += Ainv[idx, i, j] * ty[j]
-                            te[i] = acc
+                                acc += Ainv[idx, i, j] * rhs[j]
+                            dx[i] = acc
+                    ok = True
+                    for e in range(ne):
+                        acc = un[e]
+                        for j in range(n):
+                            acc += coord[e, j] * dx[j]
+                        unew[e] = acc
+                        b = gap[e]
+                        if s[e] > 0:
+                            viol = b - acc
+                        elif s[e] < 0:
+                            viol = acc + b
+                        else:
+                            viol = abs(acc) - b
+                        if viol > state_tol[e]:
+                            ok = False
+                    if ok:
+                        break
+                    for e in range(ne):
+                        s[e] = 1 if unew[e] > gap[e] else (-1 if unew[e] < -gap[e] else 0)
+                if not ok:
+                    fallbacks += 1
+                    if fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
+                                Aw, dx, unew, s_try, best_s, best_dx):
+                        unresolved += 1
+                # -- tangent
+                if tangent:
+                    kink = False
+                    for e in range(ne):
+                        if s[e] != s_prev[e]:
+                            kink = True
+                    if kink:
+                        # a kink inside the step: linearise piece by piece (.tangent)
+                        kink_tangent(u_prev, unew, s_prev, s, gap, kk_prev, kk, dt, M, C, K, Minv,
+                                     load, coord, tx, tv, ta, Aw, ty, te, k_mid, s_mid, cuts)
+                    else:
+                        for i in range(n):
+                            acc = 0.0
+                            for j in range(n):
+                                acc += P2[i, j] * tv[j] + M[i, j] * ta[j] - K[i, j] * tx[j]
+                            ty[i] = acc
+                        for e in range(ne):
+                            if s[e] != 0:
+                                c = 0.0
+                                for j in range(n):
+                                    c += coord[e, j] * tx[j]
+                                c *= kk[e]
+                                for i in range(n):
+                                    ty[i] -= c * load[e, i]
+                        if varying:
+                            assemble(s, kk, load, coord, A0, Aw)
+                            solve_small(Aw, ty, te)
+                        else:
+                            idx = 0
+                            mult = 1
+                            for e in range(ne):
+                                idx += (s[e] + 1) * mult
+                                mult *= 3
+                            for i in range(n):
+                                acc = 0.0
+                                for j in range(n):
+                                    acc += Ainv[idx, i, j] * ty[j]
+                                te[i] = acc
+                        for i in range(n):
+                            nt = a1 * te[i] - tv[i]
+                            ta[i] = a4 * te[i] - a5 * tv[i] - ta[i]
+                            tv[i] = nt
+                            tx[i] += te[i]
+                    for e in range(ne):
+                        u_prev[e] = unew[e]
+                        kk_prev[e] = kk[e]
+                # -- Newmark update, blow-up check, records
+                blown = False
+                for i in range(n):
+                    vi = a1 * dx[i] - v[i]
+                    a[i] = a4 * dx[i] - a5 * v[i] - a[i]
+                    v[i] = vi
+                    x[i] += dx[i]
+                    if not (abs(x[i]) <= max_abs and abs(v[i]) < np.inf):
+                        blown = True
+                if blown:
+                    status = STATUS_BLOWUP
+                    break
+                if rec:
+                    for e in range(ne):
+                        umin[e] = min(umin[e], unew[e])
+                        umax[e] = max(umax[e], unew[e])
+                if step == next_rec:
                     for i in range(n):
-                        nt = a1 * te[i] - tv[i]
-                        ta[i] = a4 * te[i] - a5 * tv[i] - ta[i]
-                        tv[i] = nt
-                        tx[i] += te[i]
-                for e in range(ne):
-                    u_prev[e] = unew[e]
-                    kk_prev[e] = kk[e]
-            # -- Newmark update, blow-up check, records
-            blown = False
-            for i in range(n):
-                vi = a1 * dx[i] - v[i]
-                a[i] = a4 * dx[i] - a5 * v[i] - a[i]
-                v[i] = vi
-                x[i] += dx[i]
-                if not (abs(x[i]) <= max_abs and abs(v[i]) < np.inf):
-                    blown = True
-            if blown:
-                status = STATUS_BLOWUP
+                        x_rec[i, slot] = x[i]
+                        v_rec[i, slot] = v[i]
+                    slot += 1
+                    next_rec = next_rec + rec_stride if slot < n_x else -1
+            if status != STATUS_OK:
                 break
-            if rec:
-                for e in range(ne):
-                    umin[e] = min(umin[e], unew[e])
-                    umax[e] = max(umax[e], unew[e])
-            if step == next_rec:
+            if tangent:
+                acc = 0.0
                 for i in range(n):
-                    x_rec[i, slot] = x[i]
-                    v_rec[i, slot] = v[i]
-                slot += 1
-                next_rec = next_rec + rec_stride if slot < n_x else -1
-        if status != STATUS_OK:
-            break
-        if tangent:
-            acc = 0.0
-            for i in range(n):
-                acc += tx[i] * tx[i] + tv[i] * tv[i]
-            nrm = math.sqrt(acc)
+                    acc += tx[i] * tx[i] + tv[i] * tv[i]
+                nrm = math.sqrt(acc)
+                if rec:
+                    log_growth[pr] = math.log(nrm) if nrm > 0.0 else -np.inf
+                if nrm > 0.0 and nrm < np.inf:
+                    for i in range(n):
+                        tx[i] /= nrm
+                        tv[i] /= nrm
+                        ta[i] /= nrm
             if rec:
-                log_growth[pr] = math.log(nrm) if nrm > 0.0 else -np.inf
-            if nrm > 0.0 and nrm < np.inf:
                 for i in range(n):
-                    tx[i] /= nrm
-                    tv[i] /= nrm
-                    ta[i] /= nrm
-        if rec:
-            for i in range(n):
-                x_poi[i, pr + 1] = x[i]
-                v_poi[i, pr + 1] = v[i]
-    for e in range(ne):
-        u_ext[0, e] = umin[e]
-        u_ext[1, e] = umax[e]
-    counters[0] += iters
-    counters[1] += fallbacks
-    counters[2] += unresolved
-    return status, step
+                    x_poi[i, pr + 1] = x[i]
+                    v_poi[i, pr + 1] = v[i]
+        for e in range(ne):
+            u_ext[0, e] = umin[e]
+            u_ext[1, e] = umax[e]
+        counters[0] += iters
+        counters[1] += fallbacks
+        counters[2] += unresolved
+        return status, step
+
+    return kernel_any
 
 
-#: the 2-DOF loop without and with its tangent map
+#: the kernel family: each loop without and with its tangent map
 newmark_2dof = _family_2dof(False)
 tangent_2dof = _family_2dof(True)
+newmark_any = _family_any(False)
+tangent_any = _family_any(True)

@@ -53,7 +53,13 @@ import numpy as np
 from geardyn.errors import IntegrationError, require
 from geardyn.integrate._excitation import Excitation
 from geardyn.integrate._kernel_parts import excitation_table
-from geardyn.integrate._kernels import STATUS_OK, newmark_2dof, newmark_any, tangent_2dof
+from geardyn.integrate._kernels import (
+    STATUS_OK,
+    newmark_2dof,
+    newmark_any,
+    tangent_2dof,
+    tangent_any,
+)
 from geardyn.integrate.response import RawRun, RecordPlan
 from geardyn.model.system import System
 
@@ -202,9 +208,10 @@ def _run_kernel(pr: _Prepared, options: NewmarkOptions, x0: np.ndarray, v0: np.n
         kernel = tangent_2dof if tangent else newmark_2dof
         return kernel(x0, v0, pr.dt, pr.nsp, int(n_warm), int(n_rec), pr.M, pr.C, pr.K, pr.Minv,
                       pr.P2, pr.Ainv, ex.load, ex.coord, ex.k0, ex.gap, *common, *records)
-    return newmark_any(x0, v0, pr.dt, pr.nsp, int(n_warm), int(n_rec), pr.M, pr.C, pr.K,
-                       pr.Minv, pr.P2, pr.A0, pr.Ainv, pr.varying, ex.load, ex.coord, ex.k0,
-                       ex.gap, *common, bool(tangent), *records)
+    kernel = tangent_any if tangent else newmark_any
+    return kernel(x0, v0, pr.dt, pr.nsp, int(n_warm), int(n_rec), pr.M, pr.C, pr.K, pr.Minv,
+                  pr.P2, pr.A0, pr.Ainv, pr.varying, ex.load, ex.coord, ex.k0, ex.gap, *common,
+                  *records)
 
 
 def run_newmark(
