@@ -5,13 +5,14 @@ contact-state iteration and the tangent map across a kink.
 None of these is called on the common path of a step: a call there costs what the step costs
 (see :mod:`._kernels`). Two kinds:
 
-* real functions (the excitation table, the fallbacks, the kink tangents, the small solve):
-  a call from a kernel is a real call, whose argument passing and reference counts only matter
-  on the rare steps that take it;
-* ``inline="always"`` pieces (set-up and the helpers of the real functions), inlined by numba
-  into their caller before typing: each compiled function costs its own pass through numba and
-  LLVM plus a Python wrapper that unboxes every argument (0.1-1 s each, measured), so a piece
-  used in one or two places is cheaper to compile inline.
+* real functions (the excitation table, the fallbacks, the kink tangents): a call from a
+  kernel is a real call, whose argument passing and reference counts only matter on the rare
+  steps that take it;
+* ``inline="always"`` pieces (set-up, the varying-stiffness solve, the helpers of the real
+  functions), inlined by numba into their caller before typing: each compiled function costs
+  its own pass through numba and LLVM plus a Python wrapper that unboxes every argument
+  (0.1-1 s each, measured), so a piece used in one or two places is cheaper to compile inline;
+  and the solve runs in a step loop, where a call costs (see :func:`solve_state`).
 
 Everything is compiled with the kernels' :data:`FMA` flags, so the rounding of a piece is the
 same wherever it runs. The kernels' disk cache does not see edits of a piece: clear
@@ -91,7 +92,7 @@ def excitation_table(nsp, rot_c, rot_s, F0, Fc, Fs, E0, Ec, Es, k0, Kc, Ks, vary
     return tab
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(cache=True, fastmath=FMA, inline="always")
 def solve_small(A, b, out):
     """``out = A^-1 b`` by Gaussian elimination with partial pivoting (``A``, ``b`` clobbered)."""
     n = b.size
@@ -164,7 +165,7 @@ def initial_state(x, v, table, C, K, Minv, coord, gap, load, r0, kk, s, u0, a):
         a[i] = acc
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(cache=True, fastmath=FMA, inline="always")
 def assemble(s, kk, load, coord, A0, Aw):
     """``Aw = A_s = A0 + sum_e |s_e| kk_e load_e w_e^T``."""
     n = A0.shape[0]
@@ -177,6 +178,16 @@ def assemble(s, kk, load, coord, A0, Aw):
                 li = kk[e] * load[e, i]
                 for j in range(n):
                     Aw[i, j] += li * coord[e, j]
+
+
+@njit(cache=True, fastmath=FMA, inline="always")
+def solve_state(s, kk, load, coord, A0, Aw, rhs, out):
+    """``out = A_s^-1 rhs`` with ``A_s`` assembled in ``Aw`` (``rhs`` clobbered): the solve of a
+    contact-state trial with time-varying stiffness. Inlined: as two calls per trial it ran
+    the 1- and 2-DOF varying-stiffness cases at half the speed (9 and 6 against 17 and 14 M
+    steps/s)."""
+    assemble(s, kk, load, coord, A0, Aw)
+    solve_small(Aw, rhs, out)
 
 
 @njit(cache=True, fastmath=FMA)
@@ -209,8 +220,7 @@ def fallback(s, varying, Ainv, A0, load, coord, kk, gap, state_tol, r0, un, rhs,
                 for i in range(n):
                     rhs[i] -= c * load[e, i]
         if varying:
-            assemble(s_try, kk, load, coord, A0, Aw)
-            solve_small(Aw, rhs, dx)
+            solve_state(s_try, kk, load, coord, A0, Aw, rhs, dx)
         else:
             for i in range(n):
                 acc = 0.0

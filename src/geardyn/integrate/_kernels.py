@@ -44,9 +44,9 @@ array argument as its 7-word struct (73 words per step) and spilled the live sta
 :func:`~geardyn.integrate.newmark.prepare` (the same rotation recurrence, reset to phase 0 at
 every period end, so the same numbers) and a step reads one row; the contact-state iteration
 and the update are written in place. Calls remain only on rare steps (the all-combinations
-fallback, a kink of the tangent map) and, in the generic loop with time-varying stiffness, the
-assembly and solve of ``A_s`` per trial (``O(n^3)``: the call costs little there). Checked
-with ``kernel.inspect_asm``: no call on the common path of the 2-DOF loop.
+fallback, a kink of the tangent map); the varying-stiffness solve of the generic loop is
+inlined by numba (:func:`._kernel_parts.solve_state`). Checked with ``kernel.inspect_asm``:
+no call on the common path of the 2-DOF loop.
 """
 
 from __future__ import annotations
@@ -59,7 +59,6 @@ from numba import njit
 from geardyn.integrate._kernel_parts import (
     FMA,
     accel2,
-    assemble,
     entries2,
     fallback,
     fallback2,
@@ -69,7 +68,7 @@ from geardyn.integrate._kernel_parts import (
     kink_tangent2,
     newmark_coefficients,
     setup2,
-    solve_small,
+    solve_state,
     tangent_accel,
 )
 
@@ -398,9 +397,7 @@ def _family_any(tangent: bool):
                             for i in range(n):
                                 rhs[i] -= c * load[e, i]
                     if varying:
-                        # A_s assembled and solved (O(n^3) per trial: the calls cost little here)
-                        assemble(s, kk, load, coord, A0, Aw)
-                        solve_small(Aw, rhs, dx)
+                        solve_state(s, kk, load, coord, A0, Aw, rhs, dx)
                     else:
                         idx = 0
                         mult = 1
@@ -461,8 +458,7 @@ def _family_any(tangent: bool):
                                 for i in range(n):
                                     ty[i] -= c * load[e, i]
                         if varying:
-                            assemble(s, kk, load, coord, A0, Aw)
-                            solve_small(Aw, ty, te)
+                            solve_state(s, kk, load, coord, A0, Aw, ty, te)
                         else:
                             idx = 0
                             mult = 1
