@@ -30,8 +30,9 @@ The tangent map is compiled in or out of each loop (one source each, ``_family_2
 :data:`tangent_any`; numba prunes the branches on the closure's constant). In the 2-DOF loop a
 run-time flag would cost speed: the six tangent variables take registers the step needs and
 the step spills (same run: 0.84 against 1.01 of the benchmark's reference). In the generic
-loop it costs none (0.27-0.30 either way) but compilation: the first ``geardyn simulate`` of a
-generic system compiled 13.4 s with the tangent code in its loop, 8.6 s without.
+loop it costs no speed (0.27-0.30 either way) but compilation: the first ``geardyn simulate``
+of a generic system compiled 13.4 s with the tangent code in its loop, 8.6 s without (CPU
+seconds, load about 1.5; such figures vary by 30 % with the load on this machine).
 
 Why the common path of a step calls nothing. A call to another compiled function from a step
 loop stays a real call unless LLVM inlines it, and whether it does depends on the target CPU's
