@@ -9,7 +9,9 @@ Two entry points:
 
 ``method="newmark"`` is the compiled average-acceleration scheme (:mod:`.newmark`), fast and
 second order in the step; ``method="reference"`` is ``solve_ivp`` restarted at every kink of
-the dead zone (:mod:`.reference`), slow and accurate to its tolerance.
+the dead zone (:mod:`.reference`), slow and accurate to its tolerance; ``method="exact"`` is
+the event-driven matrix-exponential flow (:mod:`.exact`), exact to round-off, for constant
+element stiffness (``steps_per_period`` is then only the recording grid).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from geardyn.integrate.reference import ReferenceOptions, run_reference
 from geardyn.integrate.response import RawRun, RecordPlan, TimeResponse
 from geardyn.model.system import System
 
-METHODS = ("newmark", "reference")
+METHODS = ("newmark", "reference", "exact")
 RECORDS = ("all", "poincare", "last")
 
 
@@ -42,7 +44,9 @@ def _check_common(system: System, omega: float, method: str, options) -> None:
         raise ConfigError(f"system: must be a geardyn System (got {type(system).__name__}){hint}")
     require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
     require(method in METHODS, "method", f"one of {', '.join(METHODS)}", method)
-    expected = NewmarkOptions if method == "newmark" else ReferenceOptions
+    expected = {"newmark": NewmarkOptions, "reference": ReferenceOptions}.get(method)
+    if method == "exact":
+        from geardyn.integrate.exact import ExactOptions as expected
     if options is not None and not isinstance(options, expected):
         raise ConfigError(f"options: must be {expected.__name__} for method={method!r} "
                           f"(got {type(options).__name__})")
@@ -79,6 +83,11 @@ def _run(system: System, omega: float, method: str, n_periods: int, x0: np.ndarr
             opts = replace(opts, steps_per_period=nsp)
         return run_newmark(system, omega, n_periods, x0, v0, plan, opts, prepared,
                            period_offset)
+    if method == "exact":
+        from geardyn.integrate.exact import run_exact
+
+        return run_exact(system, omega, n_periods, x0, v0, plan, nsp, options, period_offset,
+                         prepared)
     return run_reference(system, omega, n_periods, x0, v0, plan, nsp, options, period_offset)
 
 
@@ -124,7 +133,8 @@ def simulate(
 
     ``steps_per_period`` is Newmark's step count per base period (default
     :func:`default_steps_per_period`) and, for ``method="reference"``, the recording grid.
-    ``options``: :class:`NewmarkOptions` or :class:`ReferenceOptions` to match ``method``.
+    ``options``: :class:`NewmarkOptions`, :class:`ReferenceOptions` or
+    :class:`~geardyn.integrate.exact.ExactOptions` to match ``method``.
     Raises :class:`~geardyn.errors.IntegrationError` on blow-up or non-finite values.
     """
     _check_common(system, omega, method, options)
@@ -224,6 +234,10 @@ def steady_state(
         nopts = replace(options or NewmarkOptions(), steps_per_period=nsp)
         prepared = prepare(system, omega, nopts)
         options = nopts
+    elif method == "exact":
+        from geardyn.integrate.exact import ExactPropagator
+
+        prepared = ExactPropagator(system, omega, options)
     P = [np.concatenate([x, v])]
     dist: list[float] = []
     chunk = 8

@@ -1,0 +1,841 @@
+"""Compiled kernels of the exact event-driven integrator (:mod:`geardyn.integrate.exact`).
+
+Everything here works on the *augmented* state ``y = [x, v, 1, cos(w_1 tau), sin(w_1 tau),
+...]`` (``N = 2 n + 1 + 2 m`` components, ``w_j = h_j W`` the distinct excitation rates) and
+the generator ``L_s`` of contact state ``s`` (``y' = L_s y``, block upper triangular: the
+oscillator block is a rotation, the forcing and offsets enter through the coupling columns).
+See the docstring of :mod:`geardyn.integrate.exact` for the scheme and its guarantee; the
+comments here say why each piece is written the way it is.
+
+Tuples passed to every kernel (built once per propagator in Python):
+
+``sysf`` (floats): ``MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, binom, crow, cdrow,
+ctn`` with ``MK = M^-1 K``, ``MC = M^-1 C``, ``MF = M^-1 [F0, Fc_1, Fs_1, ...]`` (``n x (1 +
+2m)``), ``MFW = dMF/dW``, ``ML[e] = k0_e M^-1 load_e``, ``WC[e]`` the element coordinate,
+``EO[e] = [E0_e, Ec_e1, Es_e1, ...]``, ``gap`` the half gaps, ``om`` the rates ``w_j``, ``d``
+the diagonal scaling of the bounds (``y~ = d * y``), ``table[k]`` the exact oscillator states at
+grid point ``k`` of a period, ``binom`` binomial coefficients, ``crow[e]`` the row of ``u_e``
+(``u_e = crow[e] . y``), ``cdrow[e]`` that of ``u_e'`` and ``ctn[e] = |crow[e] / d|_2``.
+
+``sysi`` (ints): ``n, m, nsp, nonlinear flags (array)``; ``sysx`` (floats): ``h, T, W``.
+
+``cache``: per contact state (direct-mapped slots keyed by the base-3 state index):
+``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha`` (see :func:`ensure_slot`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+STATUS_OK, STATUS_BLOWUP, STATUS_CHATTER, STATUS_EVENT_CAPACITY = 0, 1, 2, 3
+
+#: highest Taylor degree (a step has |L~ h|_F <= 1, which needs 19; the cap only guards)
+PMAX = 40
+#: deepest Bernstein subdivision (an interval of 2^-50 of a step is below round-off in time)
+MAX_DEPTH = 52
+_EPS = 2.220446049250313e-16
+#: Taylor remainder target relative to |y~| (below the rounding of one matrix-vector product)
+_TAYLOR_TOL = 1e-17
+
+# counters
+C_STEPS, C_FLAGGED, C_EVENTS, C_SEGMENTS, C_ZERO, C_BUILDS, C_TAYLOR, C_SPLITS = range(8)
+N_COUNTERS = 8
+
+
+# ---- generator and per-state matrices ----------------------------------------------------------
+@njit(cache=True)
+def build_generator(s, sysf, sysi, L):
+    """``L_s`` (``N x N``) of contact state ``s`` (``s_e`` in ``{-1, 0, 1}``; linear elements
+    carry ``+1``): ``M x'' = F - K x - C v - sum_e |s_e| k0_e load_e (w_e.x - E_e - s_e b_e)``."""
+    MK, MC, MF, ML, WC, EO, gap, om = (sysf[0], sysf[1], sysf[2], sysf[4], sysf[5], sysf[6],
+                                       sysf[7], sysf[8])
+    n, m = sysi[0], sysi[1]
+    N = 2 * n + 1 + 2 * m
+    no = 1 + 2 * m
+    for i in range(N):
+        for j in range(N):
+            L[i, j] = 0.0
+    for i in range(n):
+        L[i, n + i] = 1.0
+        for j in range(n):
+            L[n + i, j] = -MK[i, j]
+            L[n + i, n + j] = -MC[i, j]
+        for o in range(no):
+            L[n + i, 2 * n + o] = MF[i, o]
+    for e in range(s.size):
+        se = s[e]
+        if se == 0:
+            continue
+        for i in range(n):
+            mle = ML[e, i]
+            if mle == 0.0:
+                continue
+            for j in range(n):
+                L[n + i, j] -= mle * WC[e, j]
+            for o in range(no):
+                L[n + i, 2 * n + o] += mle * EO[e, o]
+            L[n + i, 2 * n] += mle * se * gap[e]
+    for j in range(m):
+        c = 2 * n + 1 + 2 * j
+        L[c, c + 1] = -om[j]
+        L[c + 1, c] = om[j]
+
+
+@njit(cache=True)
+def _matmul(A, B, out):
+    n, k = A.shape
+    p = B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            acc = 0.0
+            for r in range(k):
+                acc += A[i, r] * B[r, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def scaled_norm(L, d):
+    """Frobenius norm of ``D L D^-1`` (an upper bound of its 2-norm)."""
+    N = L.shape[0]
+    acc = 0.0
+    for i in range(N):
+        for j in range(N):
+            v = d[i] * L[i, j] / d[j]
+            acc += v * v
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def taylor_degree(alpha):
+    """Smallest ``P`` with ``alpha^(P+1)/(P+1)! e^alpha <= 1e-17`` (capped at ``PMAX``): the
+    remainder of the degree-``P`` Taylor polynomial of ``exp(L~ t)``, ``|L~ t| <= alpha``."""
+    term = math.exp(alpha)
+    for P in range(PMAX + 1):
+        term *= alpha / (P + 1)
+        if term <= _TAYLOR_TOL:
+            return P
+    return PMAX
+
+
+@njit(cache=True)
+def taylor_remainder(alpha, P):
+    """``alpha^(P+1)/(P+1)! e^alpha``: bound of ``|sum_{k>P} (L~ t)^k / k!|_2``."""
+    term = math.exp(alpha)
+    for k in range(P + 1):
+        term *= alpha / (k + 1)
+    return term
+
+
+@njit(cache=True)
+def _expm_scaled(L, d, h, P, out, work1, work2):
+    """``exp(L h)`` by the degree-``P`` Taylor polynomial of the scaled ``L~ h`` (Horner), back
+    to unscaled coordinates: ``exp(L h) = D^-1 exp(L~ h) D``. ``|L~ h| <= 1`` (the step rule)
+    keeps every Horner term below 1: no squaring needed, error at round-off."""
+    N = L.shape[0]
+    Lt = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            Lt[i, j] = d[i] * L[i, j] / d[j] * h
+    for i in range(N):
+        for j in range(N):
+            work1[i, j] = 1.0 if i == j else 0.0
+    for k in range(P, 0, -1):
+        _matmul(Lt, work1, work2)
+        for i in range(N):
+            for j in range(N):
+                work1[i, j] = work2[i, j] / k + (1.0 if i == j else 0.0)
+    for i in range(N):
+        for j in range(N):
+            out[i, j] = work1[i, j] * d[j] / d[i]
+
+
+@njit(cache=True)
+def _van_loan(L, S, d, h, P, F):
+    """Lower-left block ``F = int_0^h exp(L (h - r)) S exp(L r) dr`` of
+    ``exp([[L, 0], [S, L]] h)`` (Van Loan 1978), by the same scaled Horner scheme on the
+    block-triangular generator: ``X11 <- I + (h/k) L X11``, ``X21 <- (h/k)(S X11 + L X21)``."""
+    N = L.shape[0]
+    Lt = np.empty((N, N))
+    St = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            Lt[i, j] = d[i] * L[i, j] / d[j] * h
+            St[i, j] = d[i] * S[i, j] / d[j] * h
+    X11 = np.eye(N)
+    X21 = np.zeros((N, N))
+    T1 = np.empty((N, N))
+    T2 = np.empty((N, N))
+    T3 = np.empty((N, N))
+    for k in range(P + 1, 0, -1):
+        _matmul(St, X11, T1)
+        _matmul(Lt, X21, T2)
+        _matmul(Lt, X11, T3)
+        for i in range(N):
+            for j in range(N):
+                X21[i, j] = (T1[i, j] + T2[i, j]) / k
+                X11[i, j] = T3[i, j] / k + (1.0 if i == j else 0.0)
+    for i in range(N):
+        for j in range(N):
+            F[i, j] = X21[i, j] * d[j] / d[i]
+
+
+@njit(cache=True, inline="always")
+def state_index(s):
+    idx = 0
+    p = 1
+    for e in range(s.size):
+        idx += (s[e] + 1) * p
+        p *= 3
+    return idx
+
+
+@njit(cache=True)
+def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
+    """Slot of contact state ``s`` in the cache, built on first use (direct-mapped).
+
+    Per state: ``Lc`` the generator; ``Ez`` the ``z = [x, v]`` rows of ``exp(L h)``; ``Sz``
+    the ``z`` rows of the source of the frequency sensitivity and ``Fz`` its Van Loan block
+    (only when ``want_dW``); ``Pd`` the Taylor degree for ``|L~ h|_F``; ``rho`` its
+    remainder factor; ``B4h[e] = |c~_e^T L~^4|_2 sup_{r<=h} |exp(L~ r)|_2 h^4 / 384``, the
+    cubic-Hermite error bound of ``u_e`` over a step per unit ``|y~|`` (the sup is bounded by
+    ``exp(max(0, mu) h)``, ``mu`` a Gershgorin bound of the logarithmic 2-norm).
+    """
+    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h = cache
+    idx = state_index(s)
+    slot = idx % key.size
+    if key[slot] == idx and (Fok[slot] == 1 or not want_dW):
+        return slot
+    n = sysi[0]
+    h, W = sysx[0], sysx[2]
+    d = sysf[9]
+    crow = sysf[12]
+    MFW = sysf[3]
+    N = Lc.shape[1]
+    n2 = 2 * n
+    L = Lc[slot]
+    if key[slot] != idx:
+        counters[C_BUILDS] += 1
+        build_generator(s, sysf, sysi, L)
+        alpha = scaled_norm(L, d) * h
+        P = taylor_degree(alpha)
+        Pd[slot] = P
+        alpha_h[slot] = alpha
+        rho[slot] = taylor_remainder(alpha, P)
+        E = np.empty((N, N))
+        _expm_scaled(L, d, h, P, E, np.empty((N, N)), np.empty((N, N)))
+        for i in range(n2):
+            for j in range(N):
+                Ez[slot, i, j] = E[i, j]
+        # logarithmic norm bound (Gershgorin on the symmetric part of L~)
+        mu = -1e300
+        for i in range(N):
+            r = d[i] * L[i, i] / d[i]
+            for j in range(N):
+                if j != i:
+                    r += 0.5 * abs(d[i] * L[i, j] / d[j] + d[j] * L[j, i] / d[i])
+            mu = max(mu, r)
+        lam = math.exp(max(0.0, mu) * h)
+        for e in range(crow.shape[0]):
+            v = np.empty(N)
+            for j in range(N):
+                v[j] = crow[e, j] / d[j]
+            w = np.empty(N)
+            for _ in range(4):  # v <- v L~  (row vector times the scaled generator)
+                for j in range(N):
+                    acc = 0.0
+                    for i in range(N):
+                        acc += v[i] * d[i] * L[i, j] / d[j]
+                    w[j] = acc
+                for j in range(N):
+                    v[j] = w[j]
+            nv = 0.0
+            for j in range(N):
+                nv += v[j] * v[j]
+            B4h[slot, e] = math.sqrt(nv) * lam * h**4 / 384.0
+        # source of the frequency sensitivity in the time-scaled form sigma = W tau:
+        # deta/dtau = L eta + S y with S = dL/dW - L/W on the z rows (module doc of exact)
+        for i in range(n2):
+            for j in range(N):
+                Sz[slot, i, j] = -L[i, j] / W
+        for i in range(n):
+            for o in range(MFW.shape[1]):
+                Sz[slot, n + i, 2 * n + o] += MFW[i, o]
+        key[slot] = idx
+        Fok[slot] = 0
+    if want_dW and Fok[slot] == 0:
+        S = np.zeros((N, N))
+        for i in range(n2):
+            for j in range(N):
+                S[i, j] = Sz[slot, i, j]
+        F = np.empty((N, N))
+        _van_loan(L, S, d, h, Pd[slot], F)
+        for i in range(n2):
+            for j in range(N):
+                Fz[slot, i, j] = F[i, j]
+        Fok[slot] = 1
+    return slot
+
+
+# ---- root isolation on a step --------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _horner(a, j0, deg, t):
+    """``q(t) = sum_k a[j0 + k] t^k`` (``k <= deg``), ``q'(t)`` and ``sum |a_k t^k|``."""
+    f = a[j0 + deg]
+    df = 0.0
+    mag = abs(a[j0 + deg])
+    for k in range(deg - 1, -1, -1):
+        df = df * t + f
+        f = f * t + a[j0 + k]
+        mag = mag * t + abs(a[j0 + k])
+    return f, df, mag
+
+
+@njit(cache=True, inline="always")
+def _polish(a, j0, deg, lo, hi, qlo, qhi):
+    """Root of ``q`` in ``[lo, hi]`` where ``q`` is monotone decreasing, ``q(hi) < 0``:
+    safeguarded Newton (from the regula-falsi point) until ``|q|`` is at its evaluation
+    round-off or the bracket is two ulp."""
+    if qlo <= 0.0:
+        return lo
+    a_, b_ = lo, hi
+    t = lo + (hi - lo) * qlo / (qlo - qhi)
+    if not (lo < t < hi):
+        t = 0.5 * (lo + hi)
+    for _ in range(200):
+        f, df, mag = _horner(a, j0, deg, t)
+        if abs(f) <= 4.0 * (deg + 1) * _EPS * mag:
+            return t
+        if f > 0.0:
+            a_ = t
+        else:
+            b_ = t
+        if b_ - a_ <= 4.0 * _EPS * max(1.0, b_):
+            return b_
+        tn = t - f / df if df != 0.0 else 0.5 * (a_ + b_)
+        if not (a_ < tn < b_):
+            tn = 0.5 * (a_ + b_)
+        t = tn
+    return t
+
+
+@njit(cache=True, inline="always")
+def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters):
+    """First ``t`` in ``[0, 1]`` where ``G(t) = sum_k a_k t^k`` goes below ``-m``, located at
+    its zero crossing to round-off; ``-1`` if ``G >= -m`` on all of ``[0, 1]``.
+
+    ``G >= 0`` is the side of the current contact state. A start on the threshold (``strip``,
+    or ``|a_0| <= m``) divides out ``t`` (up to ``t^3``: ``u``, ``u'`` and ``u''`` are
+    continuous across a switch, ``u'''`` is not, so only ``a_0..a_2`` may be shared with the
+    previous state); then ``G`` enters the firing side at once if the first kept coefficient
+    is ``< -m`` (return 0). The rest is Bernstein subdivision, left half first: on an interval
+    the polynomial lies in the hull of its Bernstein coefficients, so an interval whose
+    coefficients are all ``>= -m`` holds no significant crossing; one whose right end is
+    ``< -m`` and whose coefficients decrease (the derivative's coefficients ``<= 0``) holds
+    exactly the first crossing, which Newton polishes. Intervals are visited in time order,
+    so the crossing found is the first.
+    """
+    j0 = 0
+    if strip or abs(a[0]) <= m:
+        j0 = 1
+        while j0 < 3 and j0 < deg and abs(a[j0]) <= m:
+            j0 += 1
+    if a[j0] < -m:
+        return 0.0
+    dq = deg - j0
+    # cheap exclusion first: q(t) >= a_0 + min(0, a_1) - sum_{k>=2} |a_k| on [0, 1]
+    low = a[j0] + min(0.0, a[j0 + 1]) if dq >= 1 else a[j0]
+    for k in range(2, dq + 1):
+        low -= abs(a[j0 + k])
+    if low >= -m:
+        return -1.0
+    # cheap certificate of the common transversal crossing: q(1) < -m and q' < 0 on [0, 1]
+    # (q'(t) <= a_1 + max(0, 2 a_2) + sum_{k>=3} k |a_k|): exactly one root, polish it
+    q1 = 0.0
+    for k in range(dq + 1):
+        q1 += a[j0 + k]
+    if q1 < -m and dq >= 1:
+        dhi = a[j0 + 1] + (max(0.0, 2.0 * a[j0 + 2]) if dq >= 2 else 0.0)
+        for k in range(3, dq + 1):
+            dhi += k * abs(a[j0 + k])
+        if dhi < 0.0:
+            return _polish(a, j0, dq, 0.0, 1.0, a[j0], q1)
+    # Bernstein coefficients c_i = sum_k C(i, k) / C(dq, k) a_k
+    for k in range(dq + 1):
+        tmp_l[k] = a[j0 + k] / binom[dq, k]
+    for i in range(dq + 1):
+        acc = 0.0
+        for k in range(i + 1):
+            acc += binom[i, k] * tmp_l[k]
+        stk[0, i] = acc
+    lo_s[0] = 0.0
+    hi_s[0] = 1.0
+    top = 1
+    while top > 0:
+        top -= 1
+        lo = lo_s[top]
+        hi = hi_s[top]
+        cmin = stk[top, 0]
+        mono = True
+        for i in range(1, dq + 1):
+            cmin = min(cmin, stk[top, i])
+            if stk[top, i] > stk[top, i - 1]:
+                mono = False
+        if cmin >= -m:
+            continue
+        narrow = hi - lo <= 2.0**-MAX_DEPTH
+        if stk[top, dq] < -m and (mono or narrow):
+            return _polish(a, j0, dq, lo, hi, stk[top, 0], stk[top, dq])
+        if narrow:
+            continue  # a dip below -m narrower than 2^-52 of the step: round-off, a graze
+        # de Casteljau at the midpoint
+        counters[C_SPLITS] += 1
+        for i in range(dq + 1):
+            tmp_r[i] = stk[top, i]
+        tmp_l[0] = tmp_r[0]
+        for r in range(1, dq + 1):
+            for i in range(dq - r + 1):
+                tmp_r[i] = 0.5 * (tmp_r[i] + tmp_r[i + 1])
+            tmp_l[r] = tmp_r[0]
+        mid = 0.5 * (lo + hi)
+        # right half (tmp_r holds it in place: tmp_r[i] for i = 0..dq) below, left on top
+        for i in range(dq + 1):
+            stk[top, i] = tmp_r[i]
+            stk[top + 1, i] = tmp_l[i]
+        lo_s[top] = mid
+        hi_s[top] = hi
+        lo_s[top + 1] = lo
+        hi_s[top + 1] = mid
+        top += 2
+    return -1.0
+
+
+# ---- one step: cheap exclusion test --------------------------------------------------------------
+@njit(cache=True)
+def _hermite_range(p0, d0, p1, d1, h):
+    """Min and max over ``[0, h]`` of the cubic Hermite interpolant of ``(p0, d0), (p1, d1)``."""
+    m0 = d0 * h
+    m1 = d1 * h
+    c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
+    c3 = 2.0 * (p0 - p1) + m0 + m1
+    lo = min(p0, p1)
+    hi = max(p0, p1)
+    # H'(t) = m0 + 2 c2 t + 3 c3 t^2
+    A = 3.0 * c3
+    B = 2.0 * c2
+    C = m0
+    if abs(A) > 1e-300:
+        disc = B * B - 4.0 * A * C
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            q = -0.5 * (B + math.copysign(sq, B))
+            for r in range(2):
+                if r == 0:
+                    t = q / A
+                else:
+                    t = C / q if q != 0.0 else -1.0
+                if 0.0 < t < 1.0:
+                    v = p0 + t * (m0 + t * (c2 + t * c3))
+                    lo = min(lo, v)
+                    hi = max(hi, v)
+    elif abs(B) > 1e-300:
+        t = -C / B
+        if 0.0 < t < 1.0:
+            v = p0 + t * (m0 + t * (c2 + t * c3))
+            lo = min(lo, v)
+            hi = max(hi, v)
+    return lo, hi
+
+
+@njit(cache=True, inline="always")
+def _scaled_norm_vec(y, d):
+    acc = 0.0
+    for i in range(y.size):
+        v = d[i] * y[i]
+        acc += v * v
+    return math.sqrt(acc)
+
+
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    acc = 0.0
+    for i in range(a.size):
+        acc += a[i] * b[i]
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _cheap_test(y, ynew, s, slot, sysf, sysi, sysx, cache):
+    """True if no element can change contact state inside the step (module doc of exact)."""
+    gap = sysf[7]
+    d = sysf[9]
+    crow, cdrow, ctn = sysf[12], sysf[13], sysf[14]
+    nonlin = sysi[3]
+    h = sysx[0]
+    B4h = cache[6]
+    N = y.size
+    ny = _scaled_norm_vec(y, d)
+    for e in range(s.size):
+        if nonlin[e] == 0:
+            continue
+        u0 = _dot(crow[e], y)
+        du0 = _dot(cdrow[e], y)
+        u1 = _dot(crow[e], ynew)
+        du1 = _dot(cdrow[e], ynew)
+        lo, hi = _hermite_range(u0, du0, u1, du1, h)
+        b = gap[e]
+        delta = B4h[slot, e] * ny + 64.0 * N * _EPS * (ctn[e] * ny + b)
+        se = s[e]
+        if se > 0:
+            if not lo - delta > b:
+                return False
+        elif se < 0:
+            if not hi + delta < -b:
+                return False
+        else:
+            if not (hi + delta < b and lo - delta > -b):
+                return False
+    return True
+
+
+# ---- one step: resolution by Taylor polynomials --------------------------------------------------
+@njit(cache=True, inline="always")
+def _taylor_vectors(L, y, w, P, p, n2):
+    """``p[k] = (w L)^k y / k!``, ``k = 0..P``. Only the ``2n`` rows of ``[x, v]`` need the
+    full product: the constant row of ``L`` is zero and the oscillator rows are rotations."""
+    N = y.size
+    for i in range(N):
+        p[0, i] = y[i]
+    for k in range(1, P + 1):
+        f = w / k
+        for i in range(n2):
+            acc = 0.0
+            for j in range(N):
+                acc += L[i, j] * p[k - 1, j]
+            p[k, i] = f * acc
+        p[k, n2] = 0.0
+        for c in range(n2 + 1, N, 2):
+            p[k, c] = f * L[c, c + 1] * p[k - 1, c + 1]
+            p[k, c + 1] = f * L[c + 1, c] * p[k - 1, c]
+
+
+@njit(cache=True, inline="always")
+def _eval_taylor(p, P, t, out, n_out):
+    for i in range(n_out):
+        acc = p[P, i]
+        for k in range(P - 1, -1, -1):
+            acc = acc * t + p[k, i]
+        out[i] = acc
+
+
+@njit(cache=True, inline="always")
+def _propagate_tangent(L, n2, ell, P, Y, work_a, work_b):
+    """``Y <- exp(A ell) Y`` (``A`` the ``z``-block of ``L``) by its Taylor series."""
+    q = Y.shape[1]
+    for i in range(n2):
+        for c in range(q):
+            work_a[i, c] = Y[i, c]
+    for k in range(1, P + 1):
+        f = ell / k
+        for i in range(n2):
+            for c in range(q):
+                acc = 0.0
+                for j in range(n2):
+                    acc += L[i, j] * work_a[j, c]
+                work_b[i, c] = f * acc
+        for i in range(n2):
+            for c in range(q):
+                work_a[i, c] = work_b[i, c]
+                Y[i, c] += work_b[i, c]
+
+
+@njit(cache=True, inline="always")
+def _propagate_eta(L, Sz, n2, p, t, ell, P, eta, qa, qb):
+    """``eta <- `` the sensitivity after ``ell = t w`` along the segment whose state Taylor
+    vectors (for length ``w``) are ``p``: those for length ``ell`` are ``p[k] t^k``."""
+    N = p.shape[1]
+    for i in range(n2):
+        qa[i] = eta[i]
+    tk = 1.0
+    for k in range(1, P + 1):
+        f = ell / k
+        for i in range(n2):
+            acc = 0.0
+            for j in range(n2):
+                acc += L[i, j] * qa[j]
+            for j in range(N):
+                acc += Sz[i, j] * p[k - 1, j] * tk
+            qb[i] = f * acc
+        tk *= t
+        for i in range(n2):
+            qa[i] = qb[i]
+            eta[i] += qb[i]
+
+
+@njit(cache=True)
+def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, samp_th,
+             samp_z, ptr, store, ev_tau, ev_elem, ev_state, ev_z, counters, max_events,
+             work):
+    """Advance ``y`` (at ``th0`` inside grid step ``k``) to the end of the step, switching the
+    contact state at every crossing. Returns ``(status, ptr, moved)``; ``moved`` is False when
+    nothing was advanced (no crossing, no partial start): the caller then takes the exact
+    full-step matrices for ``y``, the tangent and the sensitivity."""
+    gap = sysf[7]
+    d = sysf[9]
+    binom = sysf[11]
+    crow, ctn = sysf[12], sysf[14]
+    n, nsp, nonlin = sysi[0], sysi[2], sysi[3]
+    h, T = sysx[0], sysx[1]
+    Lc, Sz, Pd, rho, alpha_h = cache[1], cache[5], cache[7], cache[8], cache[9]
+    p, uk, acoef, stk, lo_s, hi_s, tl, tr, ybuf, wa, wb, qa, qb = work
+    n2 = 2 * n
+    N = y.size
+    ne = s.size
+    tau_k = (k // nsp) * T + (k % nsp) * h
+    th = th0
+    forced = -1
+    forced_prev = 0
+    zero_run = 0
+    n_ev = 0
+    moved = th0 > 0.0
+    key, Fok = cache[0], cache[4]
+    while True:
+        idx = state_index(s)
+        slot = idx % key.size
+        if key[slot] != idx or (want_dW and Fok[slot] == 0):
+            slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+        L = Lc[slot]
+        P = Pd[slot]
+        w = h - th
+        counters[C_TAYLOR] += 1
+        _taylor_vectors(L, y, w, P, p, n2)
+        ny = _scaled_norm_vec(y, d)
+        # sum_k |p~_k| <= e^alpha |y~| with alpha <= 1 (the step rule): the rounding scale
+        mag = 2.72 * ny
+        t_best = 2.0
+        e_best = -1
+        new_best = 0
+        for e in range(ne):
+            if nonlin[e] == 0:
+                continue
+            for kk in range(P + 1):
+                acc = 0.0
+                for j in range(N):
+                    acc += crow[e, j] * p[kk, j]
+                uk[kk] = acc
+            b = gap[e]
+            m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
+            se = s[e]
+            nf = 2 if se == 0 else 1
+            for f in range(nf):
+                # G = sg * u + lev >= 0 on the side of the current state
+                if se > 0:
+                    sg, lev, new = 1.0, -b, 0
+                elif se < 0:
+                    sg, lev, new = -1.0, -b, 0
+                elif f == 0:
+                    sg, lev, new = -1.0, b, 1
+                else:
+                    sg, lev, new = 1.0, b, -1
+                for kk in range(P + 1):
+                    acoef[kk] = sg * uk[kk]
+                acoef[0] += lev
+                # after a switch the function leading back to the previous state starts on
+                # its threshold: divide out t (the far flank of the gap does not)
+                strip = e == forced and new == forced_prev
+                t = first_root(acoef, P, m, strip, binom, stk, lo_s, hi_s, tl, tr, counters)
+                if t >= 0.0 and t < t_best:
+                    t_best = t
+                    e_best = e
+                    new_best = new
+        t_end = t_best if e_best >= 0 else 1.0
+        # samples inside (th, th + t_end w]
+        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > th \
+                and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * _EPS):
+            tt = (samp_th[ptr] - th) / w
+            _eval_taylor(p, P, min(tt, 1.0), ybuf, n2)
+            for i in range(n2):
+                samp_z[i, ptr] = ybuf[i]
+            ptr += 1
+        if e_best < 0 and not moved:
+            return STATUS_OK, ptr, False
+        ell = t_end * w
+        if ell > 0.0:
+            # the Taylor degree for this segment's length (alpha scales with it)
+            Pl = min(P, taylor_degree(alpha_h[slot] * ell / h))
+            if Y.shape[1] > 0:
+                _propagate_tangent(L, n2, ell, Pl, Y, wa, wb)
+            if want_dW:
+                _propagate_eta(L, Sz[slot], n2, p, t_end, ell, Pl, eta, qa, qb)
+            counters[C_SEGMENTS] += 1
+        _eval_taylor(p, P, t_end, ybuf, N)
+        for i in range(N):
+            y[i] = ybuf[i]
+        moved = True
+        if e_best < 0:
+            return STATUS_OK, ptr, True
+        # a crossing: switch the element that fired
+        counters[C_EVENTS] += 1
+        n_ev += 1
+        if store:
+            c = counters[C_EVENTS] - 1
+            if c >= ev_tau.size:
+                return STATUS_EVENT_CAPACITY, ptr, True
+            ev_tau[c] = tau_k + th + ell
+            ev_elem[c] = e_best
+            ev_state[c] = new_best
+            for i in range(n2):
+                ev_z[i, c] = y[i]
+        if t_best == 0.0:
+            counters[C_ZERO] += 1
+            zero_run += 1
+            if zero_run > 2 * ne + 2:
+                return STATUS_CHATTER, ptr, True
+        else:
+            zero_run = 0
+        if n_ev > max_events:
+            return STATUS_CHATTER, ptr, True
+        forced = e_best
+        forced_prev = s[e_best]
+        s[e_best] = new_best
+        th = th + ell
+        if h - th <= 1e-14 * h:
+            return STATUS_OK, ptr, True
+
+
+# ---- the run -------------------------------------------------------------------------------------
+@njit(cache=True)
+def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, cache,
+              rec_start, rec_stride, rec_z, rec_s, poi_z, log_growth, samp_k, samp_th, samp_z,
+              store, ev_tau, ev_elem, ev_state, ev_z, counters, max_abs, max_events):
+    """Advance ``y`` from ``th0`` inside grid step ``k0`` (``th0 = 0``: at grid point ``k0``)
+    through ``n_steps`` grid steps. Records ``z`` (and ``s``) at grid points
+    ``rec_start + j rec_stride`` (``j < rec_z.shape[1]``), at every ``nsp``-th grid point from
+    ``k0`` in ``poi_z`` (with the tangent renormalised there when ``lyap``), and at the sorted
+    sample instants ``(samp_k, samp_th)``. Returns ``(status, grid index reached)``."""
+    n, nsp, nonlin = sysi[0], sysi[2], sysi[3]
+    table = sysf[10]
+    Ez, Fz = cache[2], cache[3]
+    n2 = 2 * n
+    N = y.size
+    ne = s.size
+    q = Y.shape[1]
+    Pm = PMAX + 1
+    work = (np.empty((Pm, N)), np.empty(Pm), np.empty(Pm), np.empty((2 * MAX_DEPTH + 4, Pm)),
+            np.empty(2 * MAX_DEPTH + 4), np.empty(2 * MAX_DEPTH + 4), np.empty(Pm),
+            np.empty(Pm), np.empty(N), np.empty((n2, max(q, 1))), np.empty((n2, max(q, 1))),
+            np.empty(n2), np.empty(n2))
+    ynew = np.empty(N)
+    Ynew = np.empty((n2, q))
+    enew = np.empty(n2)
+    any_nl = False
+    for e in range(ne):
+        if nonlin[e] != 0:
+            any_nl = True
+    n_rec = rec_z.shape[1]
+    ptr = 0
+    k = k0
+    # records at the start
+    if th0 == 0.0:
+        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] == 0.0:
+            for i in range(n2):
+                samp_z[i, ptr] = y[i]
+            ptr += 1
+        j = k - rec_start
+        if j >= 0 and j % rec_stride == 0 and j // rec_stride < n_rec:
+            for i in range(n2):
+                rec_z[i, j // rec_stride] = y[i]
+            for e in range(ne):
+                rec_s[e, j // rec_stride] = s[e]
+        if poi_z.shape[1] > 0:
+            for i in range(n2):
+                poi_z[i, 0] = y[i]
+    th = th0
+    slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+    for _ in range(n_steps):
+        kn = (k + 1) % nsp
+        need = th > 0.0 or (ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > 0.0)
+        full = False
+        if not need:
+            for i in range(n2):
+                acc = 0.0
+                for j in range(N):
+                    acc += Ez[slot, i, j] * y[j]
+                ynew[i] = acc
+            for i in range(n2, N):
+                ynew[i] = table[kn, i - n2]
+            if any_nl and not _cheap_test(y, ynew, s, slot, sysf, sysi, sysx, cache):
+                need = True
+            else:
+                full = True
+        if need:
+            counters[C_FLAGGED] += 1
+            status, ptr, moved = _resolve(y, s, k, th, want_dW, Y, eta, sysf, sysi, sysx,
+                                          cache, samp_k, samp_th, samp_z, ptr, store, ev_tau,
+                                          ev_elem, ev_state, ev_z, counters, max_events, work)
+            if status != STATUS_OK:
+                return status, k
+            # the state may have changed (and a slot been rebuilt): look it up again
+            slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+            if not moved:  # no crossing: the exact full step after all
+                for i in range(n2):
+                    acc = 0.0
+                    for j in range(N):
+                        acc += Ez[slot, i, j] * y[j]
+                    ynew[i] = acc
+                full = True
+        if full:
+            for i in range(n2):
+                for c in range(q):
+                    acc = 0.0
+                    for j in range(n2):
+                        acc += Ez[slot, i, j] * Y[j, c]
+                    Ynew[i, c] = acc
+            for i in range(n2):
+                for c in range(q):
+                    Y[i, c] = Ynew[i, c]
+            if want_dW:
+                for i in range(n2):
+                    acc = 0.0
+                    for j in range(n2):
+                        acc += Ez[slot, i, j] * eta[j]
+                    for j in range(N):
+                        acc += Fz[slot, i, j] * y[j]
+                    enew[i] = acc
+                for i in range(n2):
+                    eta[i] = enew[i]
+            for i in range(n2):
+                y[i] = ynew[i]
+        for i in range(n2, N):  # the oscillators from the exact table (no drift)
+            y[i] = table[kn, i - n2]
+        th = 0.0
+        k += 1
+        counters[C_STEPS] += 1
+        for i in range(n2):
+            if not abs(y[i]) <= max_abs:
+                return STATUS_BLOWUP, k
+        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] == 0.0:
+            for i in range(n2):
+                samp_z[i, ptr] = y[i]
+            ptr += 1
+        j = k - rec_start
+        if j >= 0 and j % rec_stride == 0 and j // rec_stride < n_rec:
+            for i in range(n2):
+                rec_z[i, j // rec_stride] = y[i]
+            for e in range(ne):
+                rec_s[e, j // rec_stride] = s[e]
+        if (k - k0) % nsp == 0 and (k - k0) // nsp < poi_z.shape[1]:
+            pi = (k - k0) // nsp
+            for i in range(n2):
+                poi_z[i, pi] = y[i]
+            if lyap and q == 1:
+                nrm = 0.0
+                for i in range(n2):
+                    nrm += Y[i, 0] * Y[i, 0]
+                nrm = math.sqrt(nrm)
+                log_growth[pi - 1] = math.log(nrm)
+                for i in range(n2):
+                    Y[i, 0] /= nrm
+    return STATUS_OK, k

@@ -1,0 +1,412 @@
+"""A periodic orbit of the exact Poincare map, with the measurement interface of
+:class:`geardyn.harmonic.solution.PeriodicSolution` (so continuation events, branch tables
+and plots treat both alike).
+
+Everything is evaluated from the exact flow: the orbit keeps its state at every grid point
+and switching instant of one period (the *knots*), and a value inside a knot interval is the
+Taylor polynomial of ``exp(L_s r)`` of that interval's contact state (``r <= h``, exact to
+round-off, :mod:`geardyn.integrate.exact`). Extremes are exact too: a cubic-Hermite bound on
+every interval (values and slopes at the knots, the fourth-derivative bound of the
+integrator) selects the intervals that can hold an extreme beyond the best knot value, and on
+those Newton on the derivative of the Taylor polynomial locates it to round-off.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geardyn.harmonic.solution import ImpactInfo, classify_impact
+from geardyn.integrate.exact import ExactEvents, ExactPropagator, ExactTrajectory
+from geardyn.model.system import System
+from geardyn.stability.floquet import (
+    STABILITY_TOL,
+    FloquetResult,
+    liouville_determinant,
+    real_if_close,
+    sort_by_modulus,
+)
+
+
+@dataclass(frozen=True)
+class Knots:
+    """States of one orbit period at every grid point and switching instant, in time order:
+    ``tau`` (``K``), augmented states ``y`` (``N x K``), contact states ``s`` (``n_el x K``,
+    the state in effect after the knot)."""
+
+    tau: np.ndarray
+    y: np.ndarray
+    s: np.ndarray
+
+
+def merge_knots(prop: ExactPropagator, traj: ExactTrajectory) -> Knots:
+    """Grid knots and events of ``traj`` (recorded with ``knots=True``) in one time order."""
+    gt, gz, gs = traj.knot_tau, traj.knot_z, traj.knot_s
+    ev = traj.events
+    n_osc = 1 + 2 * prop.m
+    osc = np.empty((n_osc, gt.size))
+    nsp = prop.steps_per_period
+    k = np.arange(gt.size) % nsp
+    osc[:] = prop._table[k].T
+    if len(ev) == 0:
+        return Knots(gt, np.vstack([gz, osc]), gs)
+    # the full contact state after each event: the state of the grid knot before it, with
+    # the events of that step applied in order
+    idx = np.searchsorted(gt, ev.tau, side="right") - 1
+    idx = np.clip(idx, 0, gt.size - 1)
+    s_ev = np.empty((gs.shape[0], len(ev)), dtype=np.int64)
+    last_knot = -1
+    cur = None
+    for j in range(len(ev)):
+        if idx[j] != last_knot:
+            # state at the start of the step: recorded at the grid knot before, which is the
+            # state after the previous step's events
+            cur = gs[:, idx[j]].copy()
+            # the grid knot's state is recorded *after* arriving there; events of the step
+            # that follows it start from it
+            last_knot = idx[j]
+        cur[ev.element[j]] = ev.state[j]
+        s_ev[:, j] = cur
+    ph = np.multiply.outer(prop.excitation.harmonics * prop.omega, ev.tau)
+    osc_ev = np.empty((n_osc, len(ev)))
+    osc_ev[0] = 1.0
+    osc_ev[1::2] = np.cos(ph)
+    osc_ev[2::2] = np.sin(ph)
+    tau = np.concatenate([gt, ev.tau])
+    y = np.hstack([np.vstack([gz, osc]), np.vstack([ev.z, osc_ev])])
+    s = np.hstack([gs, s_ev])
+    # grid knots sort after events at the same instant (their state includes the switch)
+    key = np.concatenate([np.ones(gt.size), np.zeros(len(ev))])
+    order = np.lexsort((key, tau))
+    return Knots(tau[order], y[:, order], s[:, order])
+
+
+def _taylor_eval(prop: ExactPropagator, s: np.ndarray, Y: np.ndarray, r: np.ndarray,
+                 P: int) -> np.ndarray:
+    """``exp(L_s r_j) Y[:, j]`` for one contact state (``r <= h``)."""
+    L = prop.generator_cached(s)
+    term = Y.copy()
+    acc = Y.copy()
+    for k in range(1, P + 1):
+        term = (L @ term) * (r / k)
+        acc += term
+    return acc
+
+
+def evaluate_knots(prop: ExactPropagator, knots: Knots, taus: np.ndarray) -> np.ndarray:
+    """Augmented states ``y(taus)`` (``N x len(taus)``), ``taus`` within the knots' span."""
+    taus = np.asarray(taus, dtype=float).reshape(-1)
+    i = np.clip(np.searchsorted(knots.tau, taus, side="right") - 1, 0, knots.tau.size - 1)
+    r = taus - knots.tau[i]
+    out = np.empty((knots.y.shape[0], taus.size))
+    P = prop.taylor_degree
+    states = knots.s[:, i]
+    codes = (states + 1).T @ (3 ** np.arange(states.shape[0])) if states.size else np.zeros(
+        taus.size, dtype=np.int64)
+    for c in np.unique(codes):
+        sel = np.flatnonzero(codes == c)
+        out[:, sel] = _taylor_eval(prop, states[:, sel[0]], knots.y[:, i[sel]], r[sel], P)
+    return out
+
+
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """A periodic orbit of period ``periods * T`` (``T = 2 pi / W``) found by shooting.
+
+    ``state`` is ``z = [x, v]`` at ``tau = 0``; ``monodromy`` the exact Jacobian of the
+    ``periods``-fold Poincare map there (its eigenvalues are the Floquet multipliers: no
+    saltation, :mod:`geardyn.integrate.exact`); ``events`` the contact changes over one orbit
+    period; ``converged``, ``iterations``, ``residual`` (``max |P(z) - z| / scale``),
+    ``message`` as for :func:`geardyn.shoot`. ``history``: the residual per Newton iteration.
+    """
+
+    system: System
+    omega: float
+    periods: int
+    state: np.ndarray
+    monodromy: np.ndarray
+    events: ExactEvents = field(repr=False)
+    converged: bool = True
+    iterations: int = 0
+    residual: float = 0.0
+    message: str = ""
+    history: tuple[float, ...] = ()
+    meta: dict = field(default_factory=dict, compare=False, repr=False)
+    knots: Knots = field(default=None, repr=False, compare=False)
+    propagator: ExactPropagator = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        z = np.array(self.state, dtype=float)
+        z.setflags(write=False)
+        object.__setattr__(self, "state", z)
+        object.__setattr__(self, "_memo", {})
+
+    method = "shooting"
+
+    # -- time --------------------------------------------------------------------------------
+    @property
+    def period(self) -> float:
+        """Period of the orbit in ``tau``: ``2 pi periods / W``."""
+        return 2.0 * np.pi * self.periods / self.omega
+
+    def _z(self, tau) -> np.ndarray:
+        tau = np.asarray(tau, dtype=float)
+        t = np.mod(tau.reshape(-1), self.period)
+        y = evaluate_knots(self.propagator, self.knots, t)
+        n2 = 2 * self.system.n_dof
+        return y[:n2].reshape((n2,) + tau.shape)
+
+    def displacement(self, tau) -> np.ndarray:
+        """``x(tau)``, shape ``(n_dof,) + tau.shape`` (exact)."""
+        return self._z(tau)[: self.system.n_dof]
+
+    def velocity(self, tau) -> np.ndarray:
+        """``dx/dtau`` (exact)."""
+        return self._z(tau)[self.system.n_dof:]
+
+    def q(self, tau, index: int = 0) -> np.ndarray:
+        """Element coordinate ``q = w . x`` at ``tau``."""
+        return np.tensordot(self.system.backlash[index].coordinate, self.displacement(tau),
+                            axes=(0, 0))
+
+    def u(self, tau, index: int = 0) -> np.ndarray:
+        """Element deflection ``u = q - E(tau)`` (the dead-zone argument)."""
+        tau = np.asarray(tau, dtype=float)
+        E = self.propagator.excitation.offset(tau)[index]
+        return self.q(tau, index) - E
+
+    # -- stability ------------------------------------------------------------------------------
+    @property
+    def multipliers(self) -> np.ndarray:
+        """Floquet multipliers: eigenvalues of the monodromy, by modulus (descending)."""
+        return self.floquet.multipliers
+
+    @property
+    def floquet(self) -> FloquetResult:
+        """The multipliers as a :class:`~geardyn.stability.floquet.FloquetResult`
+        (``method="shooting"``; ``det_liouville`` checks ``det`` of the exact monodromy)."""
+        out = self._memo.get("floquet")
+        if out is None:
+            phi = np.asarray(self.monodromy)
+            mu = real_if_close(sort_by_modulus(np.linalg.eigvals(phi)))
+            mm = float(np.abs(mu[0]))
+            out = self._memo["floquet"] = FloquetResult(
+                multipliers=mu, max_modulus=mm, stable=bool(mm < 1.0 - STABILITY_TOL),
+                monodromy=phi, det=float(np.linalg.det(phi)),
+                det_liouville=liouville_determinant(self.system, self.period),
+                period=self.period, method="shooting", tol=STABILITY_TOL)
+        return out
+
+    @property
+    def stable(self) -> bool:
+        return self.floquet.stable
+
+    # -- measures --------------------------------------------------------------------------------
+    def _rows(self, index: int, which: str) -> tuple[np.ndarray, np.ndarray]:
+        prop = self.propagator
+        if which == "u":
+            return prop._crow[index], prop._cdrow[index]
+        if which != "q":
+            from geardyn.errors import ConfigError
+
+            raise ConfigError(f"which: must be 'q' or 'u' (got {which!r})")
+        row = np.zeros(prop.N)
+        row[: self.system.n_dof] = self.system.backlash[index].coordinate
+        drow = np.zeros(prop.N)
+        drow[self.system.n_dof: 2 * self.system.n_dof] = self.system.backlash[index].coordinate
+        return row, drow
+
+    def extremes(self, index: int = 0, which: str = "q") -> tuple[float, float]:
+        """Exact min and max over the orbit of ``q`` or ``u`` of element ``index``."""
+        key = ("extremes", index, which)
+        out = self._memo.get(key)
+        if out is None:
+            row, drow = self._rows(index, which)
+            out = self._memo[key] = exact_extremes(self.propagator, self.knots, row, drow)
+        return out
+
+    def amplitude(self, index: int = 0) -> float:
+        """Half the peak-to-peak of ``q`` of element ``index``."""
+        lo, hi = self.extremes(index, "q")
+        return 0.5 * (hi - lo)
+
+    def impact(self, index: int = 0) -> ImpactInfo:
+        """Impact regime of element ``index`` from the exact extremes of ``u`` and the exact
+        switching instants (``contact_fraction``, ``switches`` per orbit period)."""
+        key = ("impact", index)
+        info = self._memo.get(key)
+        if info is not None:
+            return info
+        e = self.system.backlash[index]
+        lo, hi = self.extremes(index, "u")
+        regime, flank = classify_impact(lo, hi, e.half_gap)
+        if e.half_gap == 0.0:
+            frac, switches = 1.0, 0
+        else:
+            sel = self.events.element == index
+            t_ev = self.events.tau[sel]
+            s_ev = self.events.state[sel]
+            s0 = int(self.knots.s[index, 0])
+            bounds = np.concatenate([[0.0], t_ev, [self.period]])
+            states = np.concatenate([[s0], s_ev])
+            frac = float(np.sum(np.diff(bounds)[states != 0]) / self.period)
+            switches = int(t_ev.size)
+        info = self._memo[key] = ImpactInfo(regime, flank, lo, hi, frac, switches)
+        return info
+
+    def fourier(self, n_harmonics: int, n_samples: int | None = None) -> np.ndarray:
+        """Real Fourier coefficients ``[a0, a1, b1, ..., aN, bN]`` per DOF (``n_dof x (2N+1)``)
+        in the phase ``W tau / periods``: the layout of :class:`PeriodicSolution` (a basis
+        with ``subharmonic = periods``), to start a harmonic-balance solve warm.
+
+        By FFT of ``n_samples`` exact samples (default ``max(4096, 16 N)`` rounded up to a
+        power of two). ``x`` is ``C^2`` with jumps in ``x'''`` at the switches, so its
+        coefficients fall like ``n^-4`` and the aliasing error of harmonic ``n`` like
+        ``(n_samples - n)^-4`` (tests check it against a doubled ``n_samples``).
+        """
+        from geardyn.errors import require
+        from geardyn.harmonic.basis import to_real
+
+        require(isinstance(n_harmonics, int | np.integer) and n_harmonics >= 0, "n_harmonics",
+                "an integer >= 0", n_harmonics)
+        if n_samples is None:
+            n_samples = 1 << max(12, int(math.ceil(math.log2(16 * max(n_harmonics, 1)))))
+        require(n_samples > 2 * n_harmonics, "n_samples", f"> 2 n_harmonics = "
+                f"{2 * n_harmonics}", n_samples)
+        tau = np.arange(n_samples) * (self.period / n_samples)
+        x = self.sample(tau)[: self.system.n_dof]
+        c = np.fft.rfft(x, axis=1) / n_samples
+        return to_real(c, int(n_harmonics))
+
+    def sample(self, tau) -> np.ndarray:
+        """``[x, v]`` at sorted or unsorted ``tau`` in ``[0, period]`` by the compiled flow
+        from ``state`` (faster than :meth:`displacement` for many points)."""
+        return self.propagator.sample(self.state, np.mod(np.asarray(tau, dtype=float),
+                                                         self.period))
+
+    def waveform(self, n_samples: int = 1024) -> dict[str, np.ndarray]:
+        """One orbit period sampled uniformly: ``tau``, every ``x_i``, ``v_i``, ``q_e``, ``u_e``
+        (the columns of :meth:`PeriodicSolution.waveform`)."""
+        tau = np.arange(n_samples) * (self.period / n_samples)
+        z = self.sample(tau)
+        n = self.system.n_dof
+        out: dict[str, np.ndarray] = {"tau": tau}
+        for i, name in enumerate(self.system.labels):
+            out[name] = z[i]
+        for i, name in enumerate(self.system.labels):
+            out["v" + name[1:] if name.startswith("x") else "v_" + name] = z[n + i]
+        E = self.propagator.excitation.offset(tau)
+        for e in range(self.system.n_elements):
+            suffix = "" if self.system.n_elements == 1 else str(e + 1)
+            q = self.system.backlash[e].coordinate @ z[:n]
+            out["q" + suffix] = q
+            out["u" + suffix] = q - E[e]
+        return out
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "omega_base": self.omega, "period_tau": self.period, "periods": self.periods,
+            "state": self.state.tolist(), "converged": self.converged,
+            "iterations": self.iterations, "residual": self.residual, "message": self.message,
+            "method": self.method,
+            "multipliers": [[float(m.real), float(m.imag)] for m in self.multipliers],
+            "events": int(len(self.events)),
+            "impact": [self.impact(i).__dict__ for i in range(self.system.n_elements)],
+        }
+
+
+def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: np.ndarray
+                   ) -> tuple[float, float]:
+    """Min and max over the knots' span of ``f = row . y`` (``f' = drow . y``), exact.
+
+    On a knot interval of length ``r`` the cubic Hermite interpolant ``H`` of ``f`` satisfies
+    ``|f - H| <= B4 r^4 / 384`` (``B4`` the fourth-derivative bound of the interval's contact
+    state times ``|y~|``); intervals whose ``[min H - delta, max H + delta]`` reaches beyond the
+    best value at the knots are refined: on those the Taylor polynomial of ``f`` is maximised
+    (32 samples, then Newton on its derivative).
+    """
+    y, tau, s = knots.y, knots.tau, knots.s
+    f = row @ y
+    df = drow @ y
+    lo, hi = float(np.min(f)), float(np.max(f))
+    if tau.size < 2:
+        return lo, hi
+    r = np.diff(tau)
+    p0, p1 = f[:-1], f[1:]
+    m0, m1 = df[:-1] * r, df[1:] * r
+    c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
+    c3 = 2.0 * (p0 - p1) + m0 + m1
+    hmin = np.minimum(p0, p1)
+    hmax = np.maximum(p0, p1)
+    A, B, C = 3.0 * c3, 2.0 * c2, m0
+    disc = B * B - 4.0 * A * C
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        for t in ((-B + sq) / (2.0 * A), (-B - sq) / (2.0 * A), -C / B):
+            ok = np.isfinite(t) & (t > 0.0) & (t < 1.0) & (disc >= 0.0)
+            v = p0 + t * (m0 + t * (c2 + t * c3))
+            hmin = np.where(ok, np.minimum(hmin, v), hmin)
+            hmax = np.where(ok, np.maximum(hmax, v), hmax)
+    ny = np.linalg.norm(prop.scaling[:, None] * y[:, :-1], axis=0)
+    b4 = _b4_per_interval(prop, row, s[:, :-1])
+    delta = b4 * ny * r**4 / 384.0 + 1e-13 * (np.abs(hmax) + np.abs(hmin))
+    zero_len = r <= 0.0
+    cand_hi = np.flatnonzero((hmax + delta > hi) & ~zero_len)
+    cand_lo = np.flatnonzero((hmin - delta < lo) & ~zero_len)
+    for i in np.union1d(cand_hi, cand_lo):
+        a = _poly(prop, row, s[:, i], y[:, i], r[i])
+        vlo, vhi = _poly_range(a)
+        hi = max(hi, vhi)
+        lo = min(lo, vlo)
+    return float(lo), float(hi)
+
+
+def _b4_per_interval(prop: ExactPropagator, row: np.ndarray, s: np.ndarray) -> np.ndarray:
+    codes = (s + 1).T @ (3 ** np.arange(s.shape[0]))
+    out = np.empty(codes.size)
+    for c in np.unique(codes):
+        sel = codes == c
+        out[sel] = prop.derivative_bound(row, s[:, np.flatnonzero(sel)[0]])
+    return out
+
+
+def _poly(prop: ExactPropagator, row, s, y, r) -> np.ndarray:
+    """Taylor coefficients in ``t in [0, 1]`` of ``row . exp(L_s r t) y``."""
+    L = prop.generator_cached(s)
+    P = prop.taylor_degree
+    a = np.empty(P + 1)
+    v = np.array(y, dtype=float)
+    for k in range(P + 1):
+        a[k] = row @ v
+        v = (L @ v) * (r / (k + 1))
+    return a
+
+
+def _poly_range(a: np.ndarray) -> tuple[float, float]:
+    """Min and max of ``sum a_k t^k`` on ``[0, 1]``: 33 samples, then Newton on ``p' = 0``
+    from the best ones (the polynomial of a short interval has at most a few extrema)."""
+    t = np.linspace(0.0, 1.0, 33)
+    pa = np.polynomial.polynomial
+    v = pa.polyval(t, a)
+    d1 = pa.polyder(a)
+    d2 = pa.polyder(d1)
+    out = []
+    for j in (int(np.argmin(v)), int(np.argmax(v))):
+        best = v[j]
+        tt = t[j]
+        for _ in range(30):
+            g1 = pa.polyval(tt, d1)
+            g2 = pa.polyval(tt, d2)
+            if g2 == 0.0:
+                break
+            tn = min(1.0, max(0.0, tt - g1 / g2))
+            if abs(tn - tt) <= 1e-15:
+                tt = tn
+                break
+            tt = tn
+        out.append(float(pa.polyval(tt, a)))
+        out.append(float(best))
+    return min(out + [float(v.min())]), max(out + [float(v.max())])
