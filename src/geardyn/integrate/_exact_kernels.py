@@ -85,6 +85,55 @@ def build_generator(s, sysf, sysi, L):
 
 
 @njit(cache=True)
+def norm_bound(base, sysf, sysi, L):
+    """A bound on ``|D L_s D^-1|_F`` over every contact state: the base state (every
+    nonlinear element in the gap; its generator is left in ``L``) plus, per element, the
+    larger norm of its increment to either flank (triangle inequality)."""
+    d = sysf[9]
+    nonlin = sysi[3]
+    N = L.shape[0]
+    build_generator(base, sysf, sysi, L)
+    bound = scaled_norm(L, d)
+    L2 = np.empty((N, N))
+    s = base.copy()
+    for e in range(base.size):
+        if nonlin[e] == 0:
+            continue
+        inc = 0.0
+        for se in (-1, 1):
+            s[e] = se
+            build_generator(s, sysf, sysi, L2)
+            acc = 0.0
+            for i in range(N):
+                for j in range(N):
+                    v = d[i] * (L2[i, j] - L[i, j]) / d[j]
+                    acc += v * v
+            inc = max(inc, math.sqrt(acc))
+        s[e] = base[e]
+        bound += inc
+    return bound
+
+
+@njit(cache=True)
+def osc_table(nsp, hs, table):
+    """``table[k] = [1, cos(2 pi r_jk / nsp), sin(...), ...]`` with ``r_jk = h_j k mod nsp``:
+    the exact oscillator states at the grid points of one period (each angle's cosine and
+    sine computed once, by the library functions, never by a recurrence)."""
+    c = np.empty(nsp)
+    s = np.empty(nsp)
+    f = 2.0 * math.pi / nsp
+    for r in range(nsp):
+        c[r] = math.cos(f * r)
+        s[r] = math.sin(f * r)
+    for k in range(nsp):
+        table[k, 0] = 1.0
+        for j in range(hs.size):
+            r = (hs[j] * k) % nsp
+            table[k, 1 + 2 * j] = c[r]
+            table[k, 2 + 2 * j] = s[r]
+
+
+@njit(cache=True)
 def _matmul(A, B, out):
     n, k = A.shape
     p = B.shape[1]
@@ -130,7 +179,26 @@ def taylor_remainder(alpha, P):
 
 
 @njit(cache=True)
-def _expm_scaled(L, d, h, P, out, work1, work2):
+def _lmul(Lt, X, out, n2):
+    """``out = Lt X`` for a generator's structure: only the ``2n`` rows of ``[x, v]`` are full;
+    the constant row is zero and the oscillator rows are ``2 x 2`` rotations."""
+    N, p = X.shape
+    for i in range(n2):
+        for j in range(p):
+            acc = 0.0
+            for r in range(N):
+                acc += Lt[i, r] * X[r, j]
+            out[i, j] = acc
+    for j in range(p):
+        out[n2, j] = 0.0
+    for c in range(n2 + 1, N, 2):
+        for j in range(p):
+            out[c, j] = Lt[c, c + 1] * X[c + 1, j]
+            out[c + 1, j] = Lt[c + 1, c] * X[c, j]
+
+
+@njit(cache=True)
+def _expm_scaled(L, d, h, P, n2, out, work1, work2):
     """``exp(L h)`` by the degree-``P`` Taylor polynomial of the scaled ``L~ h`` (Horner), back
     to unscaled coordinates: ``exp(L h) = D^-1 exp(L~ h) D``. ``|L~ h| <= 1`` (the step rule)
     keeps every Horner term below 1: no squaring needed, error at round-off."""
@@ -143,7 +211,7 @@ def _expm_scaled(L, d, h, P, out, work1, work2):
         for j in range(N):
             work1[i, j] = 1.0 if i == j else 0.0
     for k in range(P, 0, -1):
-        _matmul(Lt, work1, work2)
+        _lmul(Lt, work1, work2, n2)
         for i in range(N):
             for j in range(N):
                 work1[i, j] = work2[i, j] / k + (1.0 if i == j else 0.0)
@@ -153,33 +221,44 @@ def _expm_scaled(L, d, h, P, out, work1, work2):
 
 
 @njit(cache=True)
-def _van_loan(L, S, d, h, P, F):
-    """Lower-left block ``F = int_0^h exp(L (h - r)) S exp(L r) dr`` of
-    ``exp([[L, 0], [S, L]] h)`` (Van Loan 1978), by the same scaled Horner scheme on the
-    block-triangular generator: ``X11 <- I + (h/k) L X11``, ``X21 <- (h/k)(S X11 + L X21)``."""
+def _van_loan(L, Sz, d, h, P, n2, Fz):
+    """``[x, v]`` rows ``Fz`` of the lower-left block ``F = int_0^h exp(L (h - r)) S exp(L r) dr``
+    of ``exp([[L, 0], [S, L]] h)`` (Van Loan 1978), by the scaled Horner scheme on the
+    block-triangular generator: ``X11 <- I + (h/k) L X11``, ``X21 <- (h/k)(S X11 + L X21)``.
+    ``S`` has only ``[x, v]`` rows and the oscillator rows of ``L`` act on themselves, so
+    ``X21`` stays zero outside those rows and only they are carried."""
     N = L.shape[0]
     Lt = np.empty((N, N))
-    St = np.empty((N, N))
+    St = np.empty((n2, N))
     for i in range(N):
         for j in range(N):
             Lt[i, j] = d[i] * L[i, j] / d[j] * h
-            St[i, j] = d[i] * S[i, j] / d[j] * h
+    for i in range(n2):
+        for j in range(N):
+            St[i, j] = d[i] * Sz[i, j] / d[j] * h
     X11 = np.eye(N)
-    X21 = np.zeros((N, N))
-    T1 = np.empty((N, N))
-    T2 = np.empty((N, N))
+    X21 = np.zeros((n2, N))
     T3 = np.empty((N, N))
+    T21 = np.empty((n2, N))
     for k in range(P + 1, 0, -1):
-        _matmul(St, X11, T1)
-        _matmul(Lt, X21, T2)
-        _matmul(Lt, X11, T3)
+        for i in range(n2):
+            for j in range(N):
+                acc = 0.0
+                for r in range(N):
+                    acc += St[i, r] * X11[r, j]
+                for r in range(n2):
+                    acc += Lt[i, r] * X21[r, j]
+                T21[i, j] = acc
+        _lmul(Lt, X11, T3, n2)
+        for i in range(n2):
+            for j in range(N):
+                X21[i, j] = T21[i, j] / k
         for i in range(N):
             for j in range(N):
-                X21[i, j] = (T1[i, j] + T2[i, j]) / k
                 X11[i, j] = T3[i, j] / k + (1.0 if i == j else 0.0)
-    for i in range(N):
+    for i in range(n2):
         for j in range(N):
-            F[i, j] = X21[i, j] * d[j] / d[i]
+            Fz[i, j] = X21[i, j] * d[j] / d[i]
 
 
 @njit(cache=True, inline="always")
@@ -225,7 +304,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         alpha_h[slot] = alpha
         rho[slot] = taylor_remainder(alpha, P)
         E = np.empty((N, N))
-        _expm_scaled(L, d, h, P, E, np.empty((N, N)), np.empty((N, N)))
+        _expm_scaled(L, d, h, P, n2, E, np.empty((N, N)), np.empty((N, N)))
         for i in range(n2):
             for j in range(N):
                 Ez[slot, i, j] = E[i, j]
@@ -266,15 +345,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         key[slot] = idx
         Fok[slot] = 0
     if want_dW and Fok[slot] == 0:
-        S = np.zeros((N, N))
-        for i in range(n2):
-            for j in range(N):
-                S[i, j] = Sz[slot, i, j]
-        F = np.empty((N, N))
-        _van_loan(L, S, d, h, Pd[slot], F)
-        for i in range(n2):
-            for j in range(N):
-                Fz[slot, i, j] = F[i, j]
+        _van_loan(L, Sz[slot], d, h, Pd[slot], n2, Fz[slot])
         Fok[slot] = 1
     return slot
 
@@ -703,6 +774,170 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
         th = th + ell
         if h - th <= 1e-14 * h:
             return STATUS_OK, ptr, True
+
+
+@njit(cache=True)
+def classify(y, crow, cdrow, gap, nonlin, s):
+    """Contact states at ``y``; on a threshold the sign of ``u'`` decides (the resolution of
+    the first step corrects what it cannot: a start on the threshold is divided out)."""
+    for e in range(s.size):
+        if nonlin[e] == 0:
+            s[e] = 1
+            continue
+        u = _dot(crow[e], y)
+        b = gap[e]
+        if u > b:
+            s[e] = 1
+        elif u < -b:
+            s[e] = -1
+        else:
+            s[e] = 0
+            du = _dot(cdrow[e], y)
+            if u == b and du > 0.0:
+                s[e] = 1
+            elif u == -b and du < 0.0:
+                s[e] = -1
+
+
+@njit(cache=True)
+def interval_range(L, row, y, r, P):
+    """Min and max over ``[0, r]`` of ``f(s) = row . exp(L s) y`` (``r <= h``): its Taylor
+    polynomial in ``t = s / r`` (exact to round-off), 33 samples, then Newton on ``f' = 0``
+    from the best ones (a polynomial this close to its cubic part has at most a few extrema,
+    never two within a sample spacing of each other without a sampled value between)."""
+    N = y.size
+    a = np.empty(P + 1)
+    v = y.copy()
+    w = np.empty(N)
+    for k in range(P + 1):
+        a[k] = _dot(row, v)
+        f = r / (k + 1)
+        for i in range(N):
+            acc = 0.0
+            for j in range(N):
+                acc += L[i, j] * v[j]
+            w[i] = f * acc
+        for i in range(N):
+            v[i] = w[i]
+    lo = 1e300
+    hi = -1e300
+    t_lo = 0.0
+    t_hi = 0.0
+    for j in range(33):
+        t = j / 32.0
+        val = a[P]
+        for k in range(P - 1, -1, -1):
+            val = val * t + a[k]
+        if val < lo:
+            lo, t_lo = val, t
+        if val > hi:
+            hi, t_hi = val, t
+    for which in range(2):
+        t = t_lo if which == 0 else t_hi
+        for _ in range(40):
+            d1 = 0.0
+            d2 = 0.0
+            for k in range(P, 0, -1):
+                d1 = d1 * t + k * a[k]
+            for k in range(P, 1, -1):
+                d2 = d2 * t + k * (k - 1) * a[k]
+            if d2 == 0.0:
+                break
+            tn = min(1.0, max(0.0, t - d1 / d2))
+            done = abs(tn - t) <= 1e-15
+            t = tn
+            if done:
+                break
+        val = a[P]
+        for k in range(P - 1, -1, -1):
+            val = val * t + a[k]
+        lo = min(lo, val)
+        hi = max(hi, val)
+    return lo, hi
+
+
+@njit(cache=True)
+def merge_knots(gt, gz, gs, table, nsp, ev_tau, ev_elem, ev_state, ev_z, om, tau, y, s):
+    """Grid knots (``gt``, ``gz``, ``gs``; the contact state recorded after each grid point)
+    and events in one time order, with augmented states: the oscillators from the exact
+    table on the grid and from ``cos``/``sin`` at the events, and the full contact state after
+    each event (the state of the grid knot before it with the step's events applied). A grid
+    knot at the instant of an event sorts after it (its state includes the switch)."""
+    n2 = gz.shape[0]
+    N = y.shape[0]
+    K = gt.size
+    ne = gs.shape[0]
+    cur = np.empty(ne, dtype=np.int64)
+    i = 0
+    j = 0
+    out = 0
+    last = -1
+    while i < K or j < ev_tau.size:
+        take_event = j < ev_tau.size and (i >= K or ev_tau[j] <= gt[i])
+        if take_event:
+            # the grid knot before the event starts the step it lies in
+            g = i - 1 if i > 0 else 0
+            if g != last:
+                for e in range(ne):
+                    cur[e] = gs[e, g]
+                last = g
+            cur[ev_elem[j]] = ev_state[j]
+            tau[out] = ev_tau[j]
+            for r in range(n2):
+                y[r, out] = ev_z[r, j]
+            y[n2, out] = 1.0
+            for q in range(om.size):
+                ph = om[q] * ev_tau[j]
+                y[n2 + 1 + 2 * q, out] = math.cos(ph)
+                y[n2 + 2 + 2 * q, out] = math.sin(ph)
+            for e in range(ne):
+                s[e, out] = cur[e]
+            j += 1
+        else:
+            tau[out] = gt[i]
+            for r in range(n2):
+                y[r, out] = gz[r, i]
+            kk = i % nsp
+            for r in range(N - n2):
+                y[n2 + r, out] = table[kk, r]
+            for e in range(ne):
+                s[e, out] = gs[e, i]
+            i += 1
+        out += 1
+
+
+@njit(cache=True)
+def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
+    """Min and max of ``f = row . y`` over the knots' span (``f' = drow . y``), exact: the
+    cubic Hermite interpolant of every knot interval, widened by ``b4 |y~| r^4 / 384`` (a
+    bound of its error), selects the intervals that can reach beyond the best knot value;
+    on those :func:`interval_range` maximises the interval's Taylor polynomial. ``Ls[c]`` is
+    the generator of contact state code ``c`` (``codes[k]`` of interval ``k``)."""
+    K = tau.size
+    lo = 1e300
+    hi = -1e300
+    for k in range(K):
+        v = _dot(row, y[:, k])
+        lo = min(lo, v)
+        hi = max(hi, v)
+    yk = np.empty(y.shape[0])
+    for k in range(K - 1):
+        r = tau[k + 1] - tau[k]
+        if r <= 0.0:
+            continue
+        p0 = _dot(row, y[:, k])
+        p1 = _dot(row, y[:, k + 1])
+        d0 = _dot(drow, y[:, k])
+        d1 = _dot(drow, y[:, k + 1])
+        hlo, hhi = _hermite_range(p0, d0, p1, d1, r)
+        for i in range(y.shape[0]):
+            yk[i] = y[i, k]
+        delta = b4 * _scaled_norm_vec(yk, d) * r**4 / 384.0 + 1e-13 * (abs(hlo) + abs(hhi))
+        if hhi + delta > hi or hlo - delta < lo:
+            vlo, vhi = interval_range(Ls[codes[k]], row, yk, r, P)
+            lo = min(lo, vlo)
+            hi = max(hi, vhi)
+    return lo, hi
 
 
 # ---- the run -------------------------------------------------------------------------------------

@@ -178,6 +178,92 @@ _STATUS_TEXT = {
 }
 
 
+@dataclass(frozen=True)
+class _Static:
+    """What a propagator needs of its system that does not depend on ``W`` (kept per system:
+    a frequency continuation builds a propagator at every corrector step)."""
+
+    n: int
+    m: int
+    N: int
+    ne: int
+    hs: np.ndarray
+    hs_int: np.ndarray
+    Minv: np.ndarray
+    MK: np.ndarray
+    MC: np.ndarray
+    ML: np.ndarray
+    WC: np.ndarray
+    EO: np.ndarray
+    gap: np.ndarray
+    nonlin: np.ndarray
+    base: np.ndarray
+    crow: np.ndarray
+    forcing: tuple
+    w_r: float
+    c_norm: float
+    e_norm: np.ndarray
+    #: events per grid step seen so far (sizes the event buffers of the next runs)
+    hints: dict = field(default_factory=dict)
+
+
+_STATIC: dict[int, tuple[System, _Static]] = {}
+
+
+def _static(system: System) -> _Static:
+    hit = _STATIC.get(id(system))
+    if hit is not None and hit[0] is system:
+        return hit[1]
+    for i, e in enumerate(system.backlash):
+        if e.stiffness_variation and e.stiffness != 0.0:
+            raise ConfigError(
+                f"method exact: needs time-invariant element stiffness "
+                f"(system.backlash[{i + 1}].stiffness_variation is set); use method newmark")
+    ex = Excitation.from_system(system, 1.0)
+    n, ne = system.n_dof, system.n_elements
+    hs_int = np.asarray(ex.harmonics, dtype=np.int64)
+    m = hs_int.size
+    col = {int(h): j for j, h in enumerate(hs_int)}
+    Minv = np.linalg.inv(np.asarray(system.mass))
+    MK = Minv @ np.asarray(system.stiffness)
+    MC = Minv @ np.asarray(system.damping)
+    ML = (ex.k0[:, None] * ex.load) @ Minv.T if ne else np.zeros((0, n))
+    WC = np.array(ex.coord, dtype=float).reshape(ne, n)
+    EO = np.zeros((ne, 1 + 2 * m))
+    EO[:, 0] = ex.E0
+    EO[:, 1::2] = ex.Ec
+    EO[:, 2::2] = ex.Es
+    gap = np.array(ex.gap, dtype=float)
+    nonlin = (gap > 0.0).astype(np.int64)
+    N = 2 * n + 1 + 2 * m
+    crow = np.zeros((ne, N))
+    crow[:, :n] = WC
+    crow[:, 2 * n:] = -EO
+    forcing = []
+    for f in system.forcing:
+        if f.harmonic == 0:  # sin(0 tau) = 0: the sin part of harmonic 0 never acts
+            forcing.append((f.dof - 1, 0, -1, f.cos, 0.0, f.omega_power))
+        else:
+            j = col[f.harmonic]
+            forcing.append((f.dof - 1, 1 + 2 * j, 2 + 2 * j, f.cos, f.sin, f.omega_power))
+    K_all = MK + (ML.T @ WC if ne else 0.0)
+    w_r = math.sqrt(max(np.linalg.norm(MK, 2), np.linalg.norm(K_all, 2)))
+    ml_norm = np.linalg.norm(ML, axis=1) if ne else np.zeros(0)
+    e_norm = np.zeros(1 + m)
+    e_norm[0] = float(np.sum(ml_norm * (np.abs(EO[:, 0]) + gap)))
+    for j in range(m):
+        e_norm[1 + j] = float(np.sum(ml_norm * np.hypot(EO[:, 1 + 2 * j], EO[:, 2 + 2 * j])))
+    st = _Static(n=n, m=m, N=N, ne=ne, hs=hs_int.astype(float), hs_int=hs_int, Minv=Minv,
+                 MK=MK, MC=MC, ML=ML, WC=WC, EO=EO, gap=gap, nonlin=nonlin,
+                 base=np.where(nonlin == 1, 0, 1).astype(np.int64), crow=crow,
+                 forcing=tuple(forcing), w_r=w_r, c_norm=float(np.linalg.norm(MC, 2)),
+                 e_norm=e_norm)
+    if len(_STATIC) >= 16:
+        _STATIC.pop(next(iter(_STATIC)))
+    _STATIC[id(system)] = (system, st)
+    return st
+
+
 class ExactPropagator:
     """Exact flow of ``system`` at base frequency ``W`` (module docstring).
 
@@ -193,83 +279,47 @@ class ExactPropagator:
         if not isinstance(system, System):
             raise ConfigError(f"system: must be a geardyn System (got {type(system).__name__})")
         require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
-        for i, e in enumerate(system.backlash):
-            if e.stiffness_variation and e.stiffness != 0.0:
-                raise ConfigError(
-                    f"method exact: needs time-invariant element stiffness "
-                    f"(system.backlash[{i + 1}].stiffness_variation is set); use method newmark")
+        st = _static(system)
         self.system = system
         self.omega = W = float(omega)
         self.options = options = options or ExactOptions()
-        ex = Excitation.from_system(system, W)
-        self.excitation = ex
-        n, ne = system.n_dof, system.n_elements
-        hs = np.asarray(ex.harmonics, dtype=float)
-        m = hs.size
-        N = 2 * n + 1 + 2 * m
+        n, m, N, ne = st.n, st.m, st.N, st.ne
         self.n, self.m, self.N, self.n_elements = n, m, N, ne
-        Minv = np.linalg.inv(np.asarray(system.mass))
-        MK = Minv @ np.asarray(system.stiffness)
-        MC = Minv @ np.asarray(system.damping)
+        self._static = st
+        # forcing (W**omega_power included) and its W-derivative, in the oscillator layout
         F = np.zeros((n, 1 + 2 * m))
-        F[:, 0] = ex.F0
-        F[:, 1::2] = ex.Fc
-        F[:, 2::2] = ex.Fs
-        MF = Minv @ F
-        rate = system.forcing_rate_table(W)
         Fw = np.zeros((n, 1 + 2 * m))
-        Fw[:, 0] = rate[:, 0, 0]
-        for j, h in enumerate(ex.harmonics):
-            if h < rate.shape[1]:
-                Fw[:, 1 + 2 * j] = rate[:, h, 0]
-                Fw[:, 2 + 2 * j] = rate[:, h, 1]
-        MFW = Minv @ Fw
-        ML = (ex.k0[:, None] * ex.load) @ Minv.T if ne else np.zeros((0, n))
-        WC = np.array(ex.coord, dtype=float).reshape(ne, n)
-        EO = np.zeros((ne, 1 + 2 * m))
-        EO[:, 0] = ex.E0
-        EO[:, 1::2] = ex.Ec
-        EO[:, 2::2] = ex.Es
-        gap = np.array(ex.gap, dtype=float)
-        nonlin = (gap > 0.0).astype(np.int64)
-        om = hs * W
-        self._arrays = dict(MK=MK, MC=MC, MF=MF, MFW=MFW, ML=ML, WC=WC, EO=EO, gap=gap,
-                            om=om)
+        for dof, cc, cs, vc, vs, pw in st.forcing:
+            scale = W**pw
+            rate = pw * W ** (pw - 1) if pw else 0.0
+            F[dof, cc] += scale * vc
+            Fw[dof, cc] += rate * vc
+            if cs >= 0:
+                F[dof, cs] += scale * vs
+                Fw[dof, cs] += rate * vs
+        MF = st.Minv @ F
+        MFW = st.Minv @ Fw
+        om = st.hs * W
         # scaling D: x by the highest stiffness rate, each oscillator pair by its largest
         # coupling into the accelerations over that rate (module docstring)
-        K_all = MK + (ML.T @ WC if ne else 0.0)
-        w_r = math.sqrt(max(np.linalg.norm(MK, 2), np.linalg.norm(K_all, 2)))
-        if w_r == 0.0:
-            w_r = max(np.linalg.norm(MC, 2), float(np.max(om, initial=0.0)), 1.0)
+        w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, float(np.max(om, initial=0.0)), 1.0)
         d = np.ones(N)
         d[:n] = w_r
-        ml_norm = np.linalg.norm(ML, axis=1) if ne else np.zeros(0)
-        c0 = np.linalg.norm(MF[:, 0]) + float(np.sum(ml_norm * (np.abs(ex.E0) + gap)))
+        c0 = math.sqrt(float(MF[:, 0] @ MF[:, 0])) + st.e_norm[0]
         d[2 * n] = c0 / w_r if c0 > 0 else 1.0
         for j in range(m):
-            cj = np.linalg.norm(MF[:, 1 + 2 * j: 3 + 2 * j]) + float(
-                np.sum(ml_norm * np.hypot(EO[:, 1 + 2 * j], EO[:, 2 + 2 * j])))
+            blk = MF[:, 1 + 2 * j: 3 + 2 * j]
+            cj = math.sqrt(float(np.sum(blk * blk))) + st.e_norm[1 + j]
             d[2 * n + 1 + 2 * j: 2 * n + 3 + 2 * j] = cj / w_r if cj > 0 else 1.0
         self.scaling = d
-        # the grid: a bound on |L~_s|_F over every state (base state + element increments)
-        base = np.where(nonlin == 1, 0, 1).astype(np.int64)
         T = 2.0 * np.pi / W
         self.period = T
-        sysi_tmp = (n, m, 1, nonlin)
+        # the grid: a bound on |L~_s|_F over every state (base state + element increments)
         L = np.empty((N, N))
-        sysf_tmp = self._pack(MK, MC, MF, MFW, ML, WC, EO, gap, om, d, np.zeros((1, 1 + 2 * m)),
-                              np.zeros((ne, N)), np.zeros((ne, N)), np.zeros(ne))
-        K.build_generator(base, sysf_tmp, sysi_tmp, L)
-        bound = K.scaled_norm(L, d)
-        for e in np.flatnonzero(nonlin):
-            inc = 0.0
-            for se in (-1, 1):
-                s = base.copy()
-                s[e] = se
-                L2 = np.empty((N, N))
-                K.build_generator(s, sysf_tmp, sysi_tmp, L2)
-                inc = max(inc, K.scaled_norm(L2 - L, d))
-            bound += inc
+        sysf0 = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
+                           np.zeros((1, 1 + 2 * m)), st.crow, st.crow, np.zeros(ne))
+        sysi0 = (n, m, 1, st.nonlin)
+        bound = K.norm_bound(st.base, sysf0, sysi0, L)
         self.norm_bound = float(bound)
         n_min = max(1, int(math.ceil(T * bound / options.step_norm)))
         if align is not None:
@@ -281,33 +331,35 @@ class ExactPropagator:
         self.steps_per_period = nsp
         self.align = align
         self.h = h = T / nsp
-        kk = np.arange(nsp)
-        table = np.zeros((nsp, 1 + 2 * m))
-        table[:, 0] = 1.0
-        for j, hh in enumerate(ex.harmonics):
-            ph = 2.0 * np.pi * ((int(hh) * kk) % nsp) / nsp
-            table[:, 1 + 2 * j] = np.cos(ph)
-            table[:, 2 + 2 * j] = np.sin(ph)
+        table = np.empty((nsp, 1 + 2 * m))
+        K.osc_table(nsp, st.hs_int, table)
         self._table = table
-        crow = np.zeros((ne, N))
-        crow[:, :n] = WC
-        crow[:, 2 * n:] = -EO
+        crow = st.crow
         cdrow = crow @ L  # u' = c L y: the same in every contact state (u is C^1)
-        ctn = np.linalg.norm(crow / d, axis=1) if ne else np.zeros(0)
+        ctn = np.sqrt(np.sum((crow / d) ** 2, axis=1))
         self._crow, self._cdrow = crow, cdrow
-        self._nonlin = nonlin
-        self._sysf = self._pack(MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, crow, cdrow,
-                                ctn)
-        self._sysi = (n, m, nsp, nonlin)
+        self._nonlin = st.nonlin
+        self._gap = st.gap
+        self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
+                                table, crow, cdrow, ctn)
+        self._sysi = (n, m, nsp, st.nonlin)
         self._sysx = np.array([h, T, W])
         self._generators: dict = {}
         self._bounds: dict = {}
-        slots = int(options.cache_slots)
-        self._cache = (np.full(slots, -1, dtype=np.int64), np.zeros((slots, N, N)),
-                       np.zeros((slots, 2 * n, N)), np.zeros((slots, 2 * n, N)),
-                       np.zeros(slots, dtype=np.int64), np.zeros((slots, 2 * n, N)),
-                       np.zeros((slots, max(ne, 1))), np.zeros(slots, dtype=np.int64),
-                       np.zeros(slots), np.zeros(slots))
+        self._excitation = None
+        slots = int(min(options.cache_slots, 3 ** int(np.sum(st.nonlin))))
+        self._cache = (np.full(slots, -1, dtype=np.int64), np.empty((slots, N, N)),
+                       np.empty((slots, 2 * n, N)), np.empty((slots, 2 * n, N)),
+                       np.zeros(slots, dtype=np.int64), np.empty((slots, 2 * n, N)),
+                       np.empty((slots, max(ne, 1))), np.zeros(slots, dtype=np.int64),
+                       np.empty(slots), np.empty(slots))
+
+    @property
+    def excitation(self) -> Excitation:
+        """The system's harmonic tables at ``W`` (:class:`~._excitation.Excitation`)."""
+        if self._excitation is None:
+            self._excitation = Excitation.from_system(self.system, self.omega)
+        return self._excitation
 
     @staticmethod
     def _pack(MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, crow, cdrow, ctn):
@@ -342,13 +394,9 @@ class ExactPropagator:
         """Contact states at ``(z, tau)``; on a threshold the sign of ``u'`` (then ``u''``)
         decides, and the resolution of the first step corrects what these cannot."""
         y = self.augment(z, tau)
-        u, du = self._crow @ y, self._cdrow @ y
-        b = self._arrays["gap"]
-        s = np.where(u > b, 1, np.where(u < -b, -1, 0))
-        s = np.where((u == b) & (du > 0), 1, s)
-        s = np.where((u == -b) & (du < 0), -1, s)
-        s = np.where(self._nonlin == 0, 1, s)
-        return s.astype(np.int64)
+        s = np.empty(self.n_elements, dtype=np.int64)
+        K.classify(y, self._crow, self._cdrow, self._gap, self._nonlin, s)
+        return s
 
     def generator(self, s) -> np.ndarray:
         """``L_s`` of contact states ``s`` (module docstring)."""
@@ -389,8 +437,8 @@ class ExactPropagator:
     def _state(self, z) -> np.ndarray:
         z = np.array(z, dtype=float).reshape(-1)
         n2 = 2 * self.n
-        require(z.size == n2 and bool(np.all(np.isfinite(z))), "y0",
-                f"{n2} finite numbers [x, v]", z.tolist())
+        if z.size != n2 or not math.isfinite(float(np.sum(z))):
+            raise ConfigError(f"y0: must be {n2} finite numbers [x, v] (got {z.tolist()!r})")
         return z
 
     def _grid(self, tau: float) -> tuple[int, float]:
@@ -418,7 +466,11 @@ class ExactPropagator:
         z0 = self._state(z0)
         k0, th0 = self._grid(tau0)
         y = np.concatenate([z0, self.oscillators(tau0)])
-        s = self.classify(z0, tau0) if s0 is None else np.array(s0, dtype=np.int64)
+        if s0 is None:
+            s = np.empty(self.n_elements, dtype=np.int64)
+            K.classify(y, self._crow, self._cdrow, self._gap, self._nonlin, s)
+        else:
+            s = np.array(s0, dtype=np.int64)
         Y = (np.zeros((n2, 0)) if tangent is None
              else np.array(tangent, dtype=float).reshape(n2, -1).copy(order="C"))
         eta = np.zeros(n2)
@@ -432,7 +484,9 @@ class ExactPropagator:
         else:
             sk, sth = samples
         samp_z = np.zeros((n2, sk.size))
-        cap = 64 if store_events else 0
+        # event buffer sized from the last run (a retry repeats the whole run)
+        per_step = self._static.hints.get("events_per_step", 0.0)
+        cap = int(64 + 1.5 * per_step * (n_steps + 1)) if store_events else 0
         counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
         while True:
             ev_tau = np.zeros(cap)
@@ -455,6 +509,10 @@ class ExactPropagator:
             raise IntegrationError(_STATUS_TEXT[status], time=self.grid_time(int(k_end)),
                                    where=f"W={self.omega:.6g}")
         n_ev = int(counters[K.C_EVENTS]) if store_events else 0
+        if counters[K.C_STEPS]:
+            h = self._static.hints
+            rate = float(counters[K.C_EVENTS]) / float(counters[K.C_STEPS])
+            h["events_per_step"] = max(h.get("events_per_step", 0.0), rate)
         events = ExactEvents(ev_tau[:n_ev].copy(), ev_elem[:n_ev].copy(),
                              ev_state[:n_ev].copy(), ev_z[:, :n_ev].copy())
         stats = {

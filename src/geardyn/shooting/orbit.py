@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.harmonic.solution import ImpactInfo, classify_impact
+from geardyn.integrate import _exact_kernels as _K
 from geardyn.integrate.exact import ExactEvents, ExactPropagator, ExactTrajectory
 from geardyn.model.system import System
 from geardyn.stability.floquet import (
@@ -42,45 +43,17 @@ class Knots:
 
 
 def merge_knots(prop: ExactPropagator, traj: ExactTrajectory) -> Knots:
-    """Grid knots and events of ``traj`` (recorded with ``knots=True``) in one time order."""
+    """Grid knots and events of ``traj`` (recorded with ``knots=True``) in one time order
+    (:func:`geardyn.integrate._exact_kernels.merge_knots`)."""
     gt, gz, gs = traj.knot_tau, traj.knot_z, traj.knot_s
     ev = traj.events
-    n_osc = 1 + 2 * prop.m
-    osc = np.empty((n_osc, gt.size))
-    nsp = prop.steps_per_period
-    k = np.arange(gt.size) % nsp
-    osc[:] = prop._table[k].T
-    if len(ev) == 0:
-        return Knots(gt, np.vstack([gz, osc]), gs)
-    # the full contact state after each event: the state of the grid knot before it, with
-    # the events of that step applied in order
-    idx = np.searchsorted(gt, ev.tau, side="right") - 1
-    idx = np.clip(idx, 0, gt.size - 1)
-    s_ev = np.empty((gs.shape[0], len(ev)), dtype=np.int64)
-    last_knot = -1
-    cur = None
-    for j in range(len(ev)):
-        if idx[j] != last_knot:
-            # state at the start of the step: recorded at the grid knot before, which is the
-            # state after the previous step's events
-            cur = gs[:, idx[j]].copy()
-            # the grid knot's state is recorded *after* arriving there; events of the step
-            # that follows it start from it
-            last_knot = idx[j]
-        cur[ev.element[j]] = ev.state[j]
-        s_ev[:, j] = cur
-    ph = np.multiply.outer(prop.excitation.harmonics * prop.omega, ev.tau)
-    osc_ev = np.empty((n_osc, len(ev)))
-    osc_ev[0] = 1.0
-    osc_ev[1::2] = np.cos(ph)
-    osc_ev[2::2] = np.sin(ph)
-    tau = np.concatenate([gt, ev.tau])
-    y = np.hstack([np.vstack([gz, osc]), np.vstack([ev.z, osc_ev])])
-    s = np.hstack([gs, s_ev])
-    # grid knots sort after events at the same instant (their state includes the switch)
-    key = np.concatenate([np.ones(gt.size), np.zeros(len(ev))])
-    order = np.lexsort((key, tau))
-    return Knots(tau[order], y[:, order], s[:, order])
+    total = gt.size + len(ev)
+    tau = np.empty(total)
+    y = np.empty((prop.N, total))
+    s = np.empty((gs.shape[0], total), dtype=np.int64)
+    _K.merge_knots(gt, gz, gs, prop._table, prop.steps_per_period, ev.tau, ev.element,
+                   ev.state, ev.z, prop._static.hs * prop.omega, tau, y, s)
+    return Knots(tau, y, s)
 
 
 def _taylor_eval(prop: ExactPropagator, s: np.ndarray, Y: np.ndarray, r: np.ndarray,
@@ -323,90 +296,25 @@ def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: n
     """Min and max over the knots' span of ``f = row . y`` (``f' = drow . y``), exact.
 
     On a knot interval of length ``r`` the cubic Hermite interpolant ``H`` of ``f`` satisfies
-    ``|f - H| <= B4 r^4 / 384`` (``B4`` the fourth-derivative bound of the interval's contact
-    state times ``|y~|``); intervals whose ``[min H - delta, max H + delta]`` reaches beyond the
-    best value at the knots are refined: on those the Taylor polynomial of ``f`` is maximised
-    (32 samples, then Newton on its derivative).
+    ``|f - H| <= B4 r^4 / 384`` with ``B4`` a bound of the fourth derivative: ``|row~|
+    |L~_s|^4 sup|exp(L~_s r)| |y~|``, and ``|L~_s|`` is at most the grid's norm bound for every
+    contact state, ``sup|exp| <= exp(bound h)`` (rigorous; crude only by a constant, which lets
+    a few more intervals be refined). Intervals whose widened range reaches beyond the best
+    value at the knots are refined on their Taylor polynomial
+    (:func:`geardyn.integrate._exact_kernels.knot_extremes`).
     """
-    y, tau, s = knots.y, knots.tau, knots.s
-    f = row @ y
-    df = drow @ y
-    lo, hi = float(np.min(f)), float(np.max(f))
-    if tau.size < 2:
-        return lo, hi
-    r = np.diff(tau)
-    p0, p1 = f[:-1], f[1:]
-    m0, m1 = df[:-1] * r, df[1:] * r
-    c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
-    c3 = 2.0 * (p0 - p1) + m0 + m1
-    hmin = np.minimum(p0, p1)
-    hmax = np.maximum(p0, p1)
-    A, B, C = 3.0 * c3, 2.0 * c2, m0
-    disc = B * B - 4.0 * A * C
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        for t in ((-B + sq) / (2.0 * A), (-B - sq) / (2.0 * A), -C / B):
-            ok = np.isfinite(t) & (t > 0.0) & (t < 1.0) & (disc >= 0.0)
-            v = p0 + t * (m0 + t * (c2 + t * c3))
-            hmin = np.where(ok, np.minimum(hmin, v), hmin)
-            hmax = np.where(ok, np.maximum(hmax, v), hmax)
-    ny = np.linalg.norm(prop.scaling[:, None] * y[:, :-1], axis=0)
-    b4 = _b4_per_interval(prop, row, s[:, :-1])
-    delta = b4 * ny * r**4 / 384.0 + 1e-13 * (np.abs(hmax) + np.abs(hmin))
-    zero_len = r <= 0.0
-    cand_hi = np.flatnonzero((hmax + delta > hi) & ~zero_len)
-    cand_lo = np.flatnonzero((hmin - delta < lo) & ~zero_len)
-    for i in np.union1d(cand_hi, cand_lo):
-        a = _poly(prop, row, s[:, i], y[:, i], r[i])
-        vlo, vhi = _poly_range(a)
-        hi = max(hi, vhi)
-        lo = min(lo, vlo)
+    s = knots.s
+    ne = s.shape[0]
+    codes = ((s[:, :-1] + 1).T @ (3 ** np.arange(ne))).astype(np.int64) if ne else \
+        np.zeros(max(knots.tau.size - 1, 0), dtype=np.int64)
+    uniq, inv = np.unique(codes, return_inverse=True)
+    Ls = np.empty((max(uniq.size, 1), prop.N, prop.N))
+    for c, code in enumerate(uniq):
+        Ls[c] = prop.generator_cached(s[:, int(np.flatnonzero(codes == code)[0])])
+    nb = prop.norm_bound
+    b4 = float(np.linalg.norm(row / prop.scaling)) * nb**4 * math.exp(nb * prop.h)
+    lo, hi = _K.knot_extremes(knots.tau, knots.y, s, np.ascontiguousarray(row, dtype=float),
+                              np.ascontiguousarray(drow, dtype=float), Ls,
+                              inv.astype(np.int64).reshape(-1), prop.scaling, b4,
+                              prop.taylor_degree)
     return float(lo), float(hi)
-
-
-def _b4_per_interval(prop: ExactPropagator, row: np.ndarray, s: np.ndarray) -> np.ndarray:
-    codes = (s + 1).T @ (3 ** np.arange(s.shape[0]))
-    out = np.empty(codes.size)
-    for c in np.unique(codes):
-        sel = codes == c
-        out[sel] = prop.derivative_bound(row, s[:, np.flatnonzero(sel)[0]])
-    return out
-
-
-def _poly(prop: ExactPropagator, row, s, y, r) -> np.ndarray:
-    """Taylor coefficients in ``t in [0, 1]`` of ``row . exp(L_s r t) y``."""
-    L = prop.generator_cached(s)
-    P = prop.taylor_degree
-    a = np.empty(P + 1)
-    v = np.array(y, dtype=float)
-    for k in range(P + 1):
-        a[k] = row @ v
-        v = (L @ v) * (r / (k + 1))
-    return a
-
-
-def _poly_range(a: np.ndarray) -> tuple[float, float]:
-    """Min and max of ``sum a_k t^k`` on ``[0, 1]``: 33 samples, then Newton on ``p' = 0``
-    from the best ones (the polynomial of a short interval has at most a few extrema)."""
-    t = np.linspace(0.0, 1.0, 33)
-    pa = np.polynomial.polynomial
-    v = pa.polyval(t, a)
-    d1 = pa.polyder(a)
-    d2 = pa.polyder(d1)
-    out = []
-    for j in (int(np.argmin(v)), int(np.argmax(v))):
-        best = v[j]
-        tt = t[j]
-        for _ in range(30):
-            g1 = pa.polyval(tt, d1)
-            g2 = pa.polyval(tt, d2)
-            if g2 == 0.0:
-                break
-            tn = min(1.0, max(0.0, tt - g1 / g2))
-            if abs(tn - tt) <= 1e-15:
-                tt = tn
-                break
-            tt = tn
-        out.append(float(pa.polyval(tt, a)))
-        out.append(float(best))
-    return min(out + [float(v.min())]), max(out + [float(v.max())])

@@ -62,8 +62,10 @@ def period_doubled_branch(
     problem = ShootingFrequencyProblem(system, periods=2, options=exact)
     stab = floquet_of if stability is True else (stability or None)
     phi, mu = flip_vector(orbit)
+    phi = problem.unknowns(phi)  # the tangent in the problem's (velocity-scaled) unknowns
+    phi /= np.linalg.norm(phi)
     W = orbit.omega
-    z0 = np.array(orbit.state, dtype=float)
+    z0 = problem.unknowns(orbit.state)
     ds = step if step is not None else options.ds
     for sign in (1.0, -1.0):
         cont = Continuation(problem, z0, W, options, stability=stab, n_dof=system.n_dof)
