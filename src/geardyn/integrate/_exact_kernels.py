@@ -645,7 +645,7 @@ def _propagate_eta(L, Sz, n2, p, t, ell, P, eta, qa, qb):
             eta[i] += qb[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, samp_th,
              samp_z, ptr, store, ev_tau, ev_elem, ev_state, ev_z, counters, max_events,
              work):

@@ -404,6 +404,35 @@ class ExactPropagator:
         K.build_generator(np.asarray(s, dtype=np.int64), self._sysf, self._sysi, L)
         return L
 
+    def static_state(self) -> np.ndarray:
+        """The equilibrium under the mean forcing and mean offsets at rest, ``z = [x, 0]``:
+        per contact state ``s``, ``K_s x = B_s[:, 0]`` (the constant column of the generator),
+        the first ``s`` whose solution is consistent with itself (as
+        :func:`~geardyn.integrate.static_equilibrium`, which it reproduces)."""
+        n = self.n
+        st = self._static
+        nl = np.flatnonzero(st.nonlin)
+        best, best_v = None, np.inf
+        for idx in range(3 ** nl.size):
+            s = st.base.copy()
+            for k, e in enumerate(nl):
+                s[e] = (idx // 3**k) % 3 - 1
+            L = self.generator_cached(s)
+            try:
+                x = np.linalg.solve(-L[n:2 * n, :n], L[n:2 * n, 2 * n])
+            except np.linalg.LinAlgError:
+                continue
+            u = st.WC @ x - st.EO[:, 0]
+            b = st.gap
+            viol = np.where(s > 0, np.maximum(b - u, 0.0), np.where(
+                s < 0, np.maximum(u + b, 0.0), np.maximum(np.abs(u) - b, 0.0)))
+            v = float(np.max(np.where(st.nonlin == 1, viol, 0.0), initial=0.0))
+            if v <= 1e-12 * max(1.0, float(np.max(np.abs(u), initial=0.0))):
+                return np.concatenate([x, np.zeros(n)])
+            if v < best_v:
+                best, best_v = x, v
+        return np.concatenate([best if best is not None else np.zeros(n), np.zeros(n)])
+
     def generator_cached(self, s) -> np.ndarray:
         """:meth:`generator`, kept per contact state."""
         key = tuple(int(v) for v in s)

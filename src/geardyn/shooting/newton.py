@@ -29,19 +29,24 @@ class ShootingOptions:
     ``tol``: convergence when ``max |P(z) - z| <= tol * scale`` (:func:`shooting_scale`).
     ``max_iterations``: Newton iterations. ``transient_periods``: orbit periods integrated
     from the static state before Newton when no initial state is given (a stable orbit is
-    approached by the flow itself; Newton then needs one or two steps). ``max_halvings``:
-    step halvings of the line search. ``exact``: options of the integrator.
+    approached by the flow itself; Newton then needs one or two steps); if Newton fails from
+    there, the flow is continued (four times as many periods each time, at most
+    ``max_transient_periods`` in all) and Newton retried: one period suffices for a strongly
+    damped pair, a lightly damped one gets the transient it needs. ``max_halvings``: step
+    halvings of the line search. ``exact``: options of the integrator.
     """
 
     tol: float = 1e-11
     max_iterations: int = 40
-    transient_periods: int = 2
+    transient_periods: int = 1
+    max_transient_periods: int = 256
     max_halvings: int = 20
     exact: ExactOptions | None = None
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.tol) and 0 < self.tol < 1, "tol", "in (0, 1)", self.tol)
-        for name, lo in (("max_iterations", 1), ("transient_periods", 0), ("max_halvings", 0)):
+        for name, lo in (("max_iterations", 1), ("transient_periods", 0), ("max_halvings", 0),
+                         ("max_transient_periods", 0)):
             v = getattr(self, name)
             require(isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= lo,
                     name, f"an integer >= {lo}", v)
@@ -63,11 +68,10 @@ def initial_state(system: System, W: float, initial, prop: ExactPropagator,
     state at ``tau = 0``), or ``None`` (the static equilibrium at rest, then ``transient``
     base periods of the flow)."""
     from geardyn.harmonic.solution import PeriodicSolution
-    from geardyn.integrate import static_equilibrium
 
     n = system.n_dof
     if initial is None:
-        z = np.concatenate([static_equilibrium(system, W), np.zeros(n)])
+        z = prop.static_state()
         if transient:
             z = prop.trajectory(z, int(transient), monodromy=False, events=False).z_end
         return z
@@ -117,7 +121,8 @@ def shoot(
     ``initial``: a state ``[x, v]`` at ``tau = 0``, a harmonic-balance
     :class:`~geardyn.harmonic.solution.PeriodicSolution`, another :class:`PeriodicOrbit`, or
     ``None`` (static equilibrium at rest, ``transient_periods`` orbit periods of the flow,
-    then Newton). Stable and unstable orbits alike. Raises :class:`ConvergenceError` with the
+    then Newton, with longer transients on failure: :class:`ShootingOptions`). Stable and
+    unstable orbits alike. Raises :class:`ConvergenceError` with the
     residual if Newton fails, unless ``raise_on_failure=False``: then the orbit comes back
     with ``converged=False`` and a ``message`` saying what to try.
     """
@@ -131,11 +136,20 @@ def shoot(
     options = options or ShootingOptions()
     periods = int(periods)
     prop = ExactPropagator(system, W, options.exact)
-    z = initial_state(system, W, initial, prop, options.transient_periods * periods)
+    done = options.transient_periods
+    z = initial_state(system, W, initial, prop, done * periods)
     res = newton_shooting(prop, periods, z, options)
+    if initial is None:
+        # the cold start failed: let the flow approach the attractor longer, then retry
+        while not res["converged"] and done < options.max_transient_periods:
+            more = min(max(3 * done, 4), options.max_transient_periods - done)
+            z = prop.trajectory(z, more * periods, monodromy=False, events=False).z_end
+            done += more
+            res = newton_shooting(prop, periods, z, options) | {"transient": done}
     orbit = orbit_from(prop, periods, res["z"], res["traj"], converged=res["converged"],
                        iterations=res["iterations"], residual=res["residual"],
-                       message=res["message"], history=res["history"])
+                       message=res["message"], history=res["history"],
+                       meta={"transient_periods": done if initial is None else 0})
     if not orbit.converged and raise_on_failure:
         raise ConvergenceError(f"shooting did not converge ({orbit.message})",
                                residual=orbit.residual, iterations=orbit.iterations,

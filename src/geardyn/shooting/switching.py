@@ -52,7 +52,7 @@ def period_doubled_branch(
 
     Both senses of the flip eigenvector are tried; the first point whose one-period defect
     (:func:`period_one_defect`) exceeds ``min_defect`` starts the branch, which is followed
-    until it ends or rejoins the period-1 branch (the defect falls below 1e-3 of its peak).
+    until it ends or rejoins the period-1 branch (the defect falls below 0.03 of its peak).
     Raises :class:`NumericalError` if neither sense reaches a period-2 orbit.
     """
     if orbit.periods != 1:
@@ -96,14 +96,16 @@ def _follow(cont: Continuation, first: BranchPoint, direction: int, meta: dict) 
     first = BranchPoint(0, first.lam, first.A, first.tangent, first.iterations, first.ds,
                         first.solution, first.stability)
     cont.restore([first], [], cont.options.ds)
-    points = [first]
-    peak = period_one_defect(first.solution)
+    d0 = peak = period_one_defect(first.solution)
     reason = None
     for p in cont:
-        points.append(p)
         d = period_one_defect(p.solution)
         peak = max(peak, d)
-        if d < 1e-3 * peak:
+        # back at a period doubling of the period-1 branch (beyond it lies the time-shifted
+        # copy of this branch): the defect, an amplitude, falls like sqrt(|W - W_pd|); 0.03
+        # of its peak is the harmonic-balance rule (odd-harmonic energy below 1e-3 of its
+        # peak) in amplitude, once the branch has grown away from its birth
+        if peak > 20.0 * d0 and d < 0.03 * peak:
             reason = f"rejoined the period-1 branch at W = {p.lam:.8g}"
             break
     return Branch(tuple(cont.points), tuple(cont.special_points), reason or cont.stop_reason,
