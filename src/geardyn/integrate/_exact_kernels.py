@@ -20,7 +20,7 @@ grid point ``k`` of a period, ``binom`` binomial coefficients, ``crow[e]`` the r
 ``sysi`` (ints): ``n, m, nsp, nonlinear flags (array)``; ``sysx`` (floats): ``h, T, W``.
 
 ``cache``: per contact state (direct-mapped slots keyed by the base-3 state index):
-``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha`` (see :func:`ensure_slot`).
+``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha, Mz, Rk, Gz`` (see :func:`ensure_slot`).
 """
 
 from __future__ import annotations
@@ -134,18 +134,6 @@ def osc_table(nsp, hs, table):
 
 
 @njit(cache=True)
-def _matmul(A, B, out):
-    n, k = A.shape
-    p = B.shape[1]
-    for i in range(n):
-        for j in range(p):
-            acc = 0.0
-            for r in range(k):
-                acc += A[i, r] * B[r, j]
-            out[i, j] = acc
-
-
-@njit(cache=True)
 def scaled_norm(L, d):
     """Frobenius norm of ``D L D^-1`` (an upper bound of its 2-norm)."""
     N = L.shape[0]
@@ -197,70 +185,6 @@ def _lmul(Lt, X, out, n2):
             out[c + 1, j] = Lt[c + 1, c] * X[c, j]
 
 
-@njit(cache=True)
-def _expm_scaled(L, d, h, P, n2, out, work1, work2):
-    """``exp(L h)`` by the degree-``P`` Taylor polynomial of the scaled ``L~ h`` (Horner), back
-    to unscaled coordinates: ``exp(L h) = D^-1 exp(L~ h) D``. ``|L~ h| <= 1`` (the step rule)
-    keeps every Horner term below 1: no squaring needed, error at round-off."""
-    N = L.shape[0]
-    Lt = np.empty((N, N))
-    for i in range(N):
-        for j in range(N):
-            Lt[i, j] = d[i] * L[i, j] / d[j] * h
-    for i in range(N):
-        for j in range(N):
-            work1[i, j] = 1.0 if i == j else 0.0
-    for k in range(P, 0, -1):
-        _lmul(Lt, work1, work2, n2)
-        for i in range(N):
-            for j in range(N):
-                work1[i, j] = work2[i, j] / k + (1.0 if i == j else 0.0)
-    for i in range(N):
-        for j in range(N):
-            out[i, j] = work1[i, j] * d[j] / d[i]
-
-
-@njit(cache=True)
-def _van_loan(L, Sz, d, h, P, n2, Fz):
-    """``[x, v]`` rows ``Fz`` of the lower-left block ``F = int_0^h exp(L (h - r)) S exp(L r) dr``
-    of ``exp([[L, 0], [S, L]] h)`` (Van Loan 1978), by the scaled Horner scheme on the
-    block-triangular generator: ``X11 <- I + (h/k) L X11``, ``X21 <- (h/k)(S X11 + L X21)``.
-    ``S`` has only ``[x, v]`` rows and the oscillator rows of ``L`` act on themselves, so
-    ``X21`` stays zero outside those rows and only they are carried."""
-    N = L.shape[0]
-    Lt = np.empty((N, N))
-    St = np.empty((n2, N))
-    for i in range(N):
-        for j in range(N):
-            Lt[i, j] = d[i] * L[i, j] / d[j] * h
-    for i in range(n2):
-        for j in range(N):
-            St[i, j] = d[i] * Sz[i, j] / d[j] * h
-    X11 = np.eye(N)
-    X21 = np.zeros((n2, N))
-    T3 = np.empty((N, N))
-    T21 = np.empty((n2, N))
-    for k in range(P + 1, 0, -1):
-        for i in range(n2):
-            for j in range(N):
-                acc = 0.0
-                for r in range(N):
-                    acc += St[i, r] * X11[r, j]
-                for r in range(n2):
-                    acc += Lt[i, r] * X21[r, j]
-                T21[i, j] = acc
-        _lmul(Lt, X11, T3, n2)
-        for i in range(n2):
-            for j in range(N):
-                X21[i, j] = T21[i, j] / k
-        for i in range(N):
-            for j in range(N):
-                X11[i, j] = T3[i, j] / k + (1.0 if i == j else 0.0)
-    for i in range(n2):
-        for j in range(N):
-            Fz[i, j] = X21[i, j] * d[j] / d[i]
-
-
 @njit(cache=True, inline="always")
 def state_index(s):
     idx = 0
@@ -275,14 +199,20 @@ def state_index(s):
 def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     """Slot of contact state ``s`` in the cache, built on first use (direct-mapped).
 
-    Per state: ``Lc`` the generator; ``Ez`` the ``z = [x, v]`` rows of ``exp(L h)``; ``Sz``
-    the ``z`` rows of the source of the frequency sensitivity and ``Fz`` its Van Loan block
-    (only when ``want_dW``); ``Pd`` the Taylor degree for ``|L~ h|_F``; ``rho`` its
-    remainder factor; ``B4h[e] = |c~_e^T L~^4|_2 sup_{r<=h} |exp(L~ r)|_2 h^4 / 384``, the
+    Per state: ``Lc`` the generator; ``Mz[k]`` the ``z = [x, v]`` rows of the Taylor powers
+    ``(h L)^k / k!`` (``k <= P``): a segment of length ``r h`` has the Taylor vectors
+    ``r^k M_k y``, so one set of powers serves every segment of the state; ``Rk[e, k] =
+    c_e (h L)^k / k!`` the rows that give the Taylor coefficients of ``u_e`` directly;
+    ``Ez = sum_k Mz[k]`` the ``z`` rows of ``exp(L h)``; ``Sz`` the ``z`` rows of the source of
+    the frequency sensitivity and ``Gz[k]`` the powers of its Van Loan block, ``Fz = sum_k
+    Gz[k]`` (only when ``want_dW``); ``alpha = |L~ h|_F``, ``Pd`` its Taylor degree, ``rho``
+    the remainder factor; ``B4h[e] = |c~_e^T L~^4|_2 sup_{r<=h} |exp(L~ r)|_2 h^4 / 384``, the
     cubic-Hermite error bound of ``u_e`` over a step per unit ``|y~|`` (the sup is bounded by
-    ``exp(max(0, mu) h)``, ``mu`` a Gershgorin bound of the logarithmic 2-norm).
+    ``exp(max(0, mu) h)``, ``mu`` a Gershgorin bound of the logarithmic 2-norm). The powers are
+    formed unscaled: a diagonal similarity scales every term of a product's sum alike, so it
+    changes no cancellation; the scaling only enters the bounds.
     """
-    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h = cache
+    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz = cache
     idx = state_index(s)
     slot = idx % key.size
     if key[slot] == idx and (Fok[slot] == 1 or not want_dW):
@@ -294,30 +224,53 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     MFW = sysf[3]
     N = Lc.shape[1]
     n2 = 2 * n
+    ne = crow.shape[0]
     L = Lc[slot]
+    Pcap = Mz.shape[1] - 1
     if key[slot] != idx:
         counters[C_BUILDS] += 1
         build_generator(s, sysf, sysi, L)
         alpha = scaled_norm(L, d) * h
-        P = taylor_degree(alpha)
+        P = min(taylor_degree(alpha), Pcap)
         Pd[slot] = P
         alpha_h[slot] = alpha
         rho[slot] = taylor_remainder(alpha, P)
-        E = np.empty((N, N))
-        _expm_scaled(L, d, h, P, n2, E, np.empty((N, N)), np.empty((N, N)))
+        Lh = np.empty((N, N))
+        for i in range(N):
+            for j in range(N):
+                Lh[i, j] = L[i, j] * h
+        X = np.eye(N)
+        X2 = np.empty((N, N))
         for i in range(n2):
             for j in range(N):
-                Ez[slot, i, j] = E[i, j]
+                Ez[slot, i, j] = 0.0
+        for kk in range(P + 1):
+            for i in range(n2):
+                for j in range(N):
+                    Mz[slot, kk, i, j] = X[i, j]
+                    Ez[slot, i, j] += X[i, j]
+            for e in range(ne):
+                for j in range(N):
+                    acc = 0.0
+                    for i in range(N):
+                        acc += crow[e, i] * X[i, j]
+                    Rk[slot, e, kk, j] = acc
+            if kk < P:
+                _lmul(Lh, X, X2, n2)
+                f = 1.0 / (kk + 1)
+                for i in range(N):
+                    for j in range(N):
+                        X[i, j] = X2[i, j] * f
         # logarithmic norm bound (Gershgorin on the symmetric part of L~)
         mu = -1e300
         for i in range(N):
-            r = d[i] * L[i, i] / d[i]
+            r = L[i, i]
             for j in range(N):
                 if j != i:
                     r += 0.5 * abs(d[i] * L[i, j] / d[j] + d[j] * L[j, i] / d[i])
             mu = max(mu, r)
         lam = math.exp(max(0.0, mu) * h)
-        for e in range(crow.shape[0]):
+        for e in range(ne):
             v = np.empty(N)
             for j in range(N):
                 v[j] = crow[e, j] / d[j]
@@ -345,7 +298,41 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         key[slot] = idx
         Fok[slot] = 0
     if want_dW and Fok[slot] == 0:
-        _van_loan(L, Sz[slot], d, h, Pd[slot], n2, Fz[slot])
+        # Van Loan: (h Z)^k / k! of Z = [[L, 0], [S, L]] is [[X_k, 0], [G_k, X_k]] with
+        # G_k = (h / k) (S X_{k-1} + L G_{k-1}); S has only z rows and the oscillator rows of L
+        # act on themselves, so G_k lives on the z rows
+        P = Pd[slot]
+        X = np.eye(N)
+        X2 = np.empty((N, N))
+        Lh = np.empty((N, N))
+        for i in range(N):
+            for j in range(N):
+                Lh[i, j] = L[i, j] * h
+        G = np.zeros((n2, N))
+        G2 = np.empty((n2, N))
+        for i in range(n2):
+            for j in range(N):
+                Gz[slot, 0, i, j] = 0.0
+                Fz[slot, i, j] = 0.0
+        for kk in range(1, P + 1):
+            f = h / kk
+            for i in range(n2):
+                for j in range(N):
+                    acc = 0.0
+                    for r in range(N):
+                        acc += Sz[slot, i, r] * X[r, j]
+                    for r in range(n2):
+                        acc += L[i, r] * G[r, j]
+                    G2[i, j] = f * acc
+            _lmul(Lh, X, X2, n2)
+            for i in range(N):
+                for j in range(N):
+                    X[i, j] = X2[i, j] / kk
+            for i in range(n2):
+                for j in range(N):
+                    G[i, j] = G2[i, j]
+                    Gz[slot, kk, i, j] = G2[i, j]
+                    Fz[slot, i, j] += G2[i, j]
         Fok[slot] = 1
     return slot
 
@@ -571,78 +558,18 @@ def _cheap_test(y, ynew, s, slot, sysf, sysi, sysx, cache):
     return True
 
 
-# ---- one step: resolution by Taylor polynomials --------------------------------------------------
+# ---- one step: resolution by Taylor polynomials -------------------------------------------------
 @njit(cache=True, inline="always")
-def _taylor_vectors(L, y, w, P, p, n2):
-    """``p[k] = (w L)^k y / k!``, ``k = 0..P``. Only the ``2n`` rows of ``[x, v]`` need the
-    full product: the constant row of ``L`` is zero and the oscillator rows are rotations."""
-    N = y.size
-    for i in range(N):
-        p[0, i] = y[i]
-    for k in range(1, P + 1):
-        f = w / k
-        for i in range(n2):
-            acc = 0.0
-            for j in range(N):
-                acc += L[i, j] * p[k - 1, j]
-            p[k, i] = f * acc
-        p[k, n2] = 0.0
-        for c in range(n2 + 1, N, 2):
-            p[k, c] = f * L[c, c + 1] * p[k - 1, c + 1]
-            p[k, c + 1] = f * L[c + 1, c] * p[k - 1, c]
-
-
-@njit(cache=True, inline="always")
-def _eval_taylor(p, P, t, out, n_out):
-    for i in range(n_out):
-        acc = p[P, i]
-        for k in range(P - 1, -1, -1):
-            acc = acc * t + p[k, i]
-        out[i] = acc
-
-
-@njit(cache=True, inline="always")
-def _propagate_tangent(L, n2, ell, P, Y, work_a, work_b):
-    """``Y <- exp(A ell) Y`` (``A`` the ``z``-block of ``L``) by its Taylor series."""
-    q = Y.shape[1]
-    for i in range(n2):
-        for c in range(q):
-            work_a[i, c] = Y[i, c]
-    for k in range(1, P + 1):
-        f = ell / k
-        for i in range(n2):
-            for c in range(q):
-                acc = 0.0
-                for j in range(n2):
-                    acc += L[i, j] * work_a[j, c]
-                work_b[i, c] = f * acc
-        for i in range(n2):
-            for c in range(q):
-                work_a[i, c] = work_b[i, c]
-                Y[i, c] += work_b[i, c]
-
-
-@njit(cache=True, inline="always")
-def _propagate_eta(L, Sz, n2, p, t, ell, P, eta, qa, qb):
-    """``eta <- `` the sensitivity after ``ell = t w`` along the segment whose state Taylor
-    vectors (for length ``w``) are ``p``: those for length ``ell`` are ``p[k] t^k``."""
-    N = p.shape[1]
-    for i in range(n2):
-        qa[i] = eta[i]
-    tk = 1.0
-    for k in range(1, P + 1):
-        f = ell / k
-        for i in range(n2):
-            acc = 0.0
-            for j in range(n2):
-                acc += L[i, j] * qa[j]
-            for j in range(N):
-                acc += Sz[i, j] * p[k - 1, j] * tk
-            qb[i] = f * acc
-        tk *= t
-        for i in range(n2):
-            qa[i] = qb[i]
-            eta[i] += qb[i]
+def _horner_rows(M, slot, P, r, out):
+    """``out = sum_{k<=P} r^k M[slot, k]`` (Horner over the powers; every entry independent)."""
+    a, b = out.shape
+    for i in range(a):
+        for j in range(b):
+            out[i, j] = M[slot, P, i, j]
+    for kk in range(P - 1, -1, -1):
+        for i in range(a):
+            for j in range(b):
+                out[i, j] = out[i, j] * r + M[slot, kk, i, j]
 
 
 @njit(cache=True, inline="always")
@@ -652,19 +579,31 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
     """Advance ``y`` (at ``th0`` inside grid step ``k``) to the end of the step, switching the
     contact state at every crossing. Returns ``(status, ptr, moved)``; ``moved`` is False when
     nothing was advanced (no crossing, no partial start): the caller then takes the exact
-    full-step matrices for ``y``, the tangent and the sensitivity."""
-    gap = sysf[7]
+    full-step matrices for ``y``, the tangent and the sensitivity.
+
+    A segment of length ``w = r h`` from ``y`` in state ``s`` has the Taylor coefficients
+    ``r^k (Rk[e, k] . y)`` of ``u_e`` (root search, :func:`first_root`) and the end state
+    ``(sum_k r'^k Mz[k]) y`` at a fraction ``r'`` of ``h``; the first ``2n`` columns of that
+    sum are ``exp(A_s r' h)``, the tangent's propagator (no saltation), and the powers of the
+    Van Loan block give the sensitivity the same way. The oscillators at the end are the exact
+    rotation of the grid point's values by the offset.
+    """
+    gap, om = sysf[7], sysf[8]
     d = sysf[9]
+    table = sysf[10]
     binom = sysf[11]
-    crow, ctn = sysf[12], sysf[14]
+    ctn = sysf[14]
     n, nsp, nonlin = sysi[0], sysi[2], sysi[3]
     h, T = sysx[0], sysx[1]
-    Lc, Sz, Pd, rho, alpha_h = cache[1], cache[5], cache[7], cache[8], cache[9]
-    p, uk, acoef, stk, lo_s, hi_s, tl, tr, ybuf, wa, wb, qa, qb = work
+    Pd, rho = cache[7], cache[8]
+    Mz, Rk, Gz = cache[10], cache[11], cache[12]
+    bk, acoef, stk, lo_s, hi_s, tl, tr, C, Fc, zbuf, Ybuf, ebuf = work
     n2 = 2 * n
     N = y.size
     ne = s.size
-    tau_k = (k // nsp) * T + (k % nsp) * h
+    q = Y.shape[1]
+    kn = k % nsp
+    tau_k = (k // nsp) * T + kn * h
     th = th0
     forced = -1
     forced_prev = 0
@@ -677,11 +616,10 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
         slot = idx % key.size
         if key[slot] != idx or (want_dW and Fok[slot] == 0):
             slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
-        L = Lc[slot]
         P = Pd[slot]
         w = h - th
+        rw = w / h
         counters[C_TAYLOR] += 1
-        _taylor_vectors(L, y, w, P, p, n2)
         ny = _scaled_norm_vec(y, d)
         # sum_k |p~_k| <= e^alpha |y~| with alpha <= 1 (the step rule): the rounding scale
         mag = 2.72 * ny
@@ -691,27 +629,29 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
         for e in range(ne):
             if nonlin[e] == 0:
                 continue
+            f = 1.0
             for kk in range(P + 1):
                 acc = 0.0
                 for j in range(N):
-                    acc += crow[e, j] * p[kk, j]
-                uk[kk] = acc
+                    acc += Rk[slot, e, kk, j] * y[j]
+                bk[kk] = acc * f
+                f *= rw
             b = gap[e]
             m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
             se = s[e]
             nf = 2 if se == 0 else 1
-            for f in range(nf):
+            for fn in range(nf):
                 # G = sg * u + lev >= 0 on the side of the current state
                 if se > 0:
                     sg, lev, new = 1.0, -b, 0
                 elif se < 0:
                     sg, lev, new = -1.0, -b, 0
-                elif f == 0:
+                elif fn == 0:
                     sg, lev, new = -1.0, b, 1
                 else:
                     sg, lev, new = 1.0, b, -1
                 for kk in range(P + 1):
-                    acoef[kk] = sg * uk[kk]
+                    acoef[kk] = sg * bk[kk]
                 acoef[0] += lev
                 # after a switch the function leading back to the previous state starts on
                 # its threshold: divide out t (the far flank of the gap does not)
@@ -725,25 +665,57 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
         # samples inside (th, th + t_end w]
         while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > th \
                 and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * _EPS):
-            tt = (samp_th[ptr] - th) / w
-            _eval_taylor(p, P, min(tt, 1.0), ybuf, n2)
+            rs = min(samp_th[ptr] - th, w) / h
+            _horner_rows(Mz, slot, P, rs, C)
             for i in range(n2):
-                samp_z[i, ptr] = ybuf[i]
+                acc = 0.0
+                for j in range(N):
+                    acc += C[i, j] * y[j]
+                samp_z[i, ptr] = acc
             ptr += 1
         if e_best < 0 and not moved:
             return STATUS_OK, ptr, False
         ell = t_end * w
-        if ell > 0.0:
-            # the Taylor degree for this segment's length (alpha scales with it)
-            Pl = min(P, taylor_degree(alpha_h[slot] * ell / h))
-            if Y.shape[1] > 0:
-                _propagate_tangent(L, n2, ell, Pl, Y, wa, wb)
-            if want_dW:
-                _propagate_eta(L, Sz[slot], n2, p, t_end, ell, Pl, eta, qa, qb)
-            counters[C_SEGMENTS] += 1
-        _eval_taylor(p, P, t_end, ybuf, N)
-        for i in range(N):
-            y[i] = ybuf[i]
+        r = ell / h
+        _horner_rows(Mz, slot, P, r, C)  # z rows of exp(L ell)
+        for i in range(n2):
+            acc = 0.0
+            for j in range(N):
+                acc += C[i, j] * y[j]
+            zbuf[i] = acc
+        if q > 0:
+            for i in range(n2):
+                for c in range(q):
+                    acc = 0.0
+                    for j in range(n2):
+                        acc += C[i, j] * Y[j, c]
+                    Ybuf[i, c] = acc
+            for i in range(n2):
+                for c in range(q):
+                    Y[i, c] = Ybuf[i, c]
+        if want_dW:
+            _horner_rows(Gz, slot, P, r, Fc)
+            for i in range(n2):
+                acc = 0.0
+                for j in range(n2):
+                    acc += C[i, j] * eta[j]
+                for j in range(N):
+                    acc += Fc[i, j] * y[j]
+                ebuf[i] = acc
+            for i in range(n2):
+                eta[i] = ebuf[i]
+        counters[C_SEGMENTS] += 1
+        th_new = th + ell
+        for i in range(n2):
+            y[i] = zbuf[i]
+        for j in range(om.size):  # the exact oscillators: the grid values rotated by th_new
+            a = om[j] * th_new
+            ca = math.cos(a)
+            sa = math.sin(a)
+            c0 = table[kn, 1 + 2 * j]
+            s0 = table[kn, 2 + 2 * j]
+            y[n2 + 1 + 2 * j] = c0 * ca - s0 * sa
+            y[n2 + 2 + 2 * j] = s0 * ca + c0 * sa
         moved = True
         if e_best < 0:
             return STATUS_OK, ptr, True
@@ -754,7 +726,7 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
             c = counters[C_EVENTS] - 1
             if c >= ev_tau.size:
                 return STATUS_EVENT_CAPACITY, ptr, True
-            ev_tau[c] = tau_k + th + ell
+            ev_tau[c] = tau_k + th_new
             ev_elem[c] = e_best
             ev_state[c] = new_best
             for i in range(n2):
@@ -771,7 +743,7 @@ def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, sam
         forced = e_best
         forced_prev = s[e_best]
         s[e_best] = new_best
-        th = th + ell
+        th = th_new
         if h - th <= 1e-14 * h:
             return STATUS_OK, ptr, True
 
@@ -958,10 +930,10 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
     ne = s.size
     q = Y.shape[1]
     Pm = PMAX + 1
-    work = (np.empty((Pm, N)), np.empty(Pm), np.empty(Pm), np.empty((2 * MAX_DEPTH + 4, Pm)),
+    work = (np.empty(Pm), np.empty(Pm), np.empty((2 * MAX_DEPTH + 4, Pm)),
             np.empty(2 * MAX_DEPTH + 4), np.empty(2 * MAX_DEPTH + 4), np.empty(Pm),
-            np.empty(Pm), np.empty(N), np.empty((n2, max(q, 1))), np.empty((n2, max(q, 1))),
-            np.empty(n2), np.empty(n2))
+            np.empty(Pm), np.empty((n2, N)), np.empty((n2, N)), np.empty(n2),
+            np.empty((n2, max(q, 1))), np.empty(n2))
     ynew = np.empty(N)
     Ynew = np.empty((n2, q))
     enew = np.empty(n2)

@@ -54,7 +54,11 @@ zero.
 2. A step that fails it is resolved exactly: ``y(tau_k + t w) = sum_{k<=P} t^k p_k + r(t)``,
    ``p_k = (w L_s)^k y / k!``, ``|r~| <= alpha^(P+1) / (P+1)! e^alpha |y~|`` (``alpha >=
    |L~| w``), so ``G`` is a polynomial in ``t in [0, 1]`` up to a margin ``m`` (that remainder
-   plus the rounding of the coefficients: ``m ~ 1e-13 |c~| |y~|``). The polynomial lies in
+   plus the rounding of the coefficients: ``m ~ 1e-13 |c~| |y~|``). The powers
+   ``M_k = (h L_s)^k / k!`` are formed once per contact state, so that ``p_k = (w/h)^k M_k y``
+   for any segment: the coefficients of ``u`` are ``(w/h)^k (c M_k) . y`` (``P + 1`` dot
+   products) and the state, the tangent and the sensitivity at the end of a segment are one
+   Horner sum of precomputed matrices (no chain of matrix-vector products). The polynomial lies in
    the convex hull of its Bernstein coefficients on any sub-interval. Sub-intervals are
    visited in time order (left half first): one whose coefficients are all ``>= -m`` holds
    no significant crossing; one whose right end lies below ``-m`` and whose coefficients
@@ -348,11 +352,15 @@ class ExactPropagator:
         self._bounds: dict = {}
         self._excitation = None
         slots = int(min(options.cache_slots, 3 ** int(np.sum(st.nonlin))))
+        # Taylor powers up to the degree the norm bound needs (every state's degree is below)
+        pcap = int(K.taylor_degree(self.norm_bound * h)) + 1
         self._cache = (np.full(slots, -1, dtype=np.int64), np.empty((slots, N, N)),
                        np.empty((slots, 2 * n, N)), np.empty((slots, 2 * n, N)),
                        np.zeros(slots, dtype=np.int64), np.empty((slots, 2 * n, N)),
                        np.empty((slots, max(ne, 1))), np.zeros(slots, dtype=np.int64),
-                       np.empty(slots), np.empty(slots))
+                       np.empty(slots), np.empty(slots), np.empty((slots, pcap + 1, 2 * n, N)),
+                       np.empty((slots, max(ne, 1), pcap + 1, N)),
+                       np.empty((slots, pcap + 1, 2 * n, N)))
 
     @property
     def excitation(self) -> Excitation:
