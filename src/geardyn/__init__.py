@@ -10,6 +10,8 @@ The public API (imported lazily, so that ``import geardyn`` and the CLI start fa
   :class:`ContinuationOptions`;
 - stability: :func:`floquet`, :func:`hill`;
 - time integration: :func:`simulate`, :func:`steady_state`, :class:`TimeResponse`;
+- shooting on the exact Poincare map: :func:`shoot`, :class:`PeriodicOrbit`,
+  :class:`ShootingOptions`;
 - errors: :class:`GeardynError`, :class:`ConfigError`, :class:`NumericalError`,
   :class:`ConvergenceError`, :class:`IntegrationError`.
 """
@@ -46,6 +48,9 @@ _EXPORTS = {
     "simulate": "geardyn.integrate",
     "steady_state": "geardyn.integrate",
     "TimeResponse": "geardyn.integrate",
+    "shoot": "geardyn.shooting",
+    "PeriodicOrbit": "geardyn.shooting",
+    "ShootingOptions": "geardyn.shooting",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
