@@ -20,7 +20,7 @@ grid point ``k`` of a period, ``binom`` binomial coefficients, ``crow[e]`` the r
 ``sysi`` (ints): ``n, m, nsp, nonlinear flags (array)``; ``sysx`` (floats): ``h, T, W``.
 
 ``cache``: per contact state (direct-mapped slots keyed by the base-3 state index):
-``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha, Mz, Rk, Gz`` (see :func:`ensure_slot`).
+``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha, Mz, Rk, Gz, Pw`` (see :func:`ensure_slot`).
 """
 
 from __future__ import annotations
@@ -210,9 +210,10 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     cubic-Hermite error bound of ``u_e`` over a step per unit ``|y~|`` (the sup is bounded by
     ``exp(max(0, mu) h)``, ``mu`` a Gershgorin bound of the logarithmic 2-norm). The powers are
     formed unscaled: a diagonal similarity scales every term of a product's sum alike, so it
-    changes no cancellation; the scaling only enters the bounds.
+    changes no cancellation; the scaling only enters the bounds. ``Pw[j] = Phi^(2^j)``
+    (``Phi`` the z block of ``exp(L h)``) for the tangent over runs of full steps.
     """
-    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz = cache
+    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz, Pw = cache
     idx = state_index(s)
     slot = idx % key.size
     if key[slot] == idx and (Fok[slot] == 1 or not want_dW):
@@ -261,6 +262,18 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
                 for i in range(N):
                     for j in range(N):
                         X[i, j] = X2[i, j] * f
+        # Phi^(2^j) (Phi = exp(A h), the z block of Ez) by squaring: the tangent over a run
+        # of full steps in this state is applied at the run's end, by its binary digits
+        for i in range(n2):
+            for j in range(n2):
+                Pw[slot, 0, i, j] = Ez[slot, i, j]
+        for jj in range(1, Pw.shape[1]):
+            for i in range(n2):
+                for j in range(n2):
+                    acc = 0.0
+                    for r in range(n2):
+                        acc += Pw[slot, jj - 1, i, r] * Pw[slot, jj - 1, r, j]
+                    Pw[slot, jj, i, j] = acc
         # logarithmic norm bound (Gershgorin on the symmetric part of L~)
         mu = -1e300
         for i in range(N):
@@ -912,6 +925,27 @@ def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
     return lo, hi
 
 
+@njit(cache=True, inline="always")
+def _flush_tangent(Pw, slot, m, Y, Ybuf):
+    """``Y <- Phi^m Y`` for ``m`` pending full steps of one state, by the binary digits of
+    ``m`` (the powers commute)."""
+    n2, q = Y.shape
+    j = 0
+    while m > 0:
+        if m & 1:
+            for i in range(n2):
+                for c in range(q):
+                    acc = 0.0
+                    for r in range(n2):
+                        acc += Pw[slot, j, i, r] * Y[r, c]
+                    Ybuf[i, c] = acc
+            for i in range(n2):
+                for c in range(q):
+                    Y[i, c] = Ybuf[i, c]
+        m >>= 1
+        j += 1
+
+
 # ---- the run -------------------------------------------------------------------------------------
 @njit(cache=True)
 def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, cache,
@@ -961,6 +995,8 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 poi_z[i, 0] = y[i]
     th = th0
     slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+    Pw = cache[13]
+    pending = 0  # full steps whose tangent propagation is still to be applied (one state)
     for _ in range(n_steps):
         kn = (k + 1) % nsp
         need = th > 0.0 or (ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > 0.0)
@@ -979,6 +1015,9 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 full = True
         if need:
             counters[C_FLAGGED] += 1
+            if pending > 0:  # the resolution propagates the tangent itself, from here
+                _flush_tangent(Pw, slot, pending, Y, Ynew)
+                pending = 0
             status, ptr, moved = _resolve(y, s, k, th, want_dW, Y, eta, sysf, sysi, sysx,
                                           cache, samp_k, samp_th, samp_z, ptr, store, ev_tau,
                                           ev_elem, ev_state, ev_z, counters, max_events, work)
@@ -994,15 +1033,8 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                     ynew[i] = acc
                 full = True
         if full:
-            for i in range(n2):
-                for c in range(q):
-                    acc = 0.0
-                    for j in range(n2):
-                        acc += Ez[slot, i, j] * Y[j, c]
-                    Ynew[i, c] = acc
-            for i in range(n2):
-                for c in range(q):
-                    Y[i, c] = Ynew[i, c]
+            if q > 0:
+                pending += 1
             if want_dW:
                 for i in range(n2):
                     acc = 0.0
@@ -1033,6 +1065,10 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 rec_z[i, j // rec_stride] = y[i]
             for e in range(ne):
                 rec_s[e, j // rec_stride] = s[e]
+        if pending > 0 and (k - k0) % nsp == 0:
+            # once a period at least, so that a run never exceeds nsp < 2^len(Pw)
+            _flush_tangent(Pw, slot, pending, Y, Ynew)
+            pending = 0
         if (k - k0) % nsp == 0 and (k - k0) // nsp < poi_z.shape[1]:
             pi = (k - k0) // nsp
             for i in range(n2):
@@ -1045,4 +1081,6 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 log_growth[pi - 1] = math.log(nrm)
                 for i in range(n2):
                     Y[i, 0] /= nrm
+    if pending > 0:
+        _flush_tangent(Pw, slot, pending, Y, Ynew)
     return STATUS_OK, k

@@ -360,7 +360,8 @@ class ExactPropagator:
                        np.empty((slots, max(ne, 1))), np.zeros(slots, dtype=np.int64),
                        np.empty(slots), np.empty(slots), np.empty((slots, pcap + 1, 2 * n, N)),
                        np.empty((slots, max(ne, 1), pcap + 1, N)),
-                       np.empty((slots, pcap + 1, 2 * n, N)))
+                       np.empty((slots, pcap + 1, 2 * n, N)),
+                       np.empty((slots, max(1, nsp.bit_length()), 2 * n, 2 * n)))
 
     @property
     def excitation(self) -> Excitation:
