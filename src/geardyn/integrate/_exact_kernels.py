@@ -115,6 +115,173 @@ def norm_bound(base, sysf, sysi, L):
 
 
 @njit(cache=True)
+def setup_frequency(W, forcing, Minv, w_r0, c_norm, e_norm, hs, n, MF, MFW, d, om):
+    """The frequency-dependent arrays of a propagator: ``MF = M^-1 [F0, Fc_1, Fs_1, ...]``
+    with ``W**omega_power``, its ``W``-derivative ``MFW``, the rates ``om = h_j W`` and the
+    scaling ``d`` (x by the highest stiffness rate ``w_r``, each oscillator pair by its
+    largest coupling into the accelerations over ``w_r``). ``forcing`` rows are ``(dof,
+    cos column, sin column or -1, cos, sin, omega_power)``."""
+    no = MF.shape[1]
+    m = (no - 1) // 2
+    F = np.zeros((n, no))
+    Fw = np.zeros((n, no))
+    for r in range(forcing.shape[0]):
+        dof = int(forcing[r, 0])
+        cc = int(forcing[r, 1])
+        cs = int(forcing[r, 2])
+        pw = forcing[r, 5]
+        scale = W**pw
+        rate = pw * W ** (pw - 1.0) if pw != 0.0 else 0.0
+        F[dof, cc] += scale * forcing[r, 3]
+        Fw[dof, cc] += rate * forcing[r, 3]
+        if cs >= 0:
+            F[dof, cs] += scale * forcing[r, 4]
+            Fw[dof, cs] += rate * forcing[r, 4]
+    for i in range(n):
+        for o in range(no):
+            a = 0.0
+            b = 0.0
+            for j in range(n):
+                a += Minv[i, j] * F[j, o]
+                b += Minv[i, j] * Fw[j, o]
+            MF[i, o] = a
+            MFW[i, o] = b
+    top = 0.0
+    for j in range(m):
+        om[j] = hs[j] * W
+        top = max(top, om[j])
+    w_r = w_r0 if w_r0 > 0.0 else max(c_norm, top, 1.0)
+    for i in range(n):
+        d[i] = w_r
+        d[n + i] = 1.0
+    for q in range(1 + m):
+        acc = 0.0
+        cols = 1 if q == 0 else 2
+        for c in range(cols):
+            o = 0 if q == 0 else 2 * q - 1 + c
+            for i in range(n):
+                acc += MF[i, o] * MF[i, o]
+        cq = math.sqrt(acc) + e_norm[q]
+        v = cq / w_r if cq > 0.0 else 1.0
+        if q == 0:
+            d[2 * n] = v
+        else:
+            d[2 * n + 2 * q - 1] = v
+            d[2 * n + 2 * q] = v
+
+
+@njit(cache=True)
+def gap_rows(crow, L, d, cdrow, ctn):
+    """``cdrow = crow L`` (the rows of ``u'``, the same in every state) and ``ctn = |crow/d|``."""
+    ne, N = crow.shape
+    for e in range(ne):
+        acc2 = 0.0
+        for j in range(N):
+            acc = 0.0
+            for i in range(N):
+                acc += crow[e, i] * L[i, j]
+            cdrow[e, j] = acc
+            v = crow[e, j] / d[j]
+            acc2 += v * v
+        ctn[e] = math.sqrt(acc2)
+
+
+@njit(cache=True)
+def static_state(MK, MF0, ML, WC, E0, gap, nonlin, out):
+    """Equilibrium at rest under the mean loads: for each contact state (nonlinear elements
+    only, base 3) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e
+    (E0_e + s_e b_e)`` (all divided by ``M``) and return the first ``x`` consistent with its own
+    states (else the least inconsistent); 1 if one was consistent."""
+    n = MK.shape[0]
+    ne = ML.shape[0]
+    nl = 0
+    for e in range(ne):
+        nl += nonlin[e]
+    A = np.empty((n, n))
+    b = np.empty(n)
+    x = np.empty(n)
+    s = np.empty(ne, dtype=np.int64)
+    best = 1e300
+    found = 0
+    total = 1
+    for _ in range(nl):
+        total *= 3
+    for idx in range(total):
+        rem = idx
+        for e in range(ne):
+            if nonlin[e] == 0:
+                s[e] = 1
+            else:
+                s[e] = rem % 3 - 1
+                rem //= 3
+        for i in range(n):
+            b[i] = MF0[i]
+            for j in range(n):
+                A[i, j] = MK[i, j]
+        for e in range(ne):
+            if s[e] == 0:
+                continue
+            for i in range(n):
+                for j in range(n):
+                    A[i, j] += ML[e, i] * WC[e, j]
+                b[i] += ML[e, i] * (E0[e] + s[e] * gap[e])
+        # Gaussian elimination with partial pivoting
+        ok = True
+        for c in range(n):
+            piv = c
+            for r in range(c + 1, n):
+                if abs(A[r, c]) > abs(A[piv, c]):
+                    piv = r
+            if A[piv, c] == 0.0:
+                ok = False
+                break
+            if piv != c:
+                for j in range(n):
+                    A[c, j], A[piv, j] = A[piv, j], A[c, j]
+                b[c], b[piv] = b[piv], b[c]
+            for r in range(c + 1, n):
+                f = A[r, c] / A[c, c]
+                for j in range(c, n):
+                    A[r, j] -= f * A[c, j]
+                b[r] -= f * b[c]
+        if not ok:
+            continue
+        for i in range(n - 1, -1, -1):
+            acc = b[i]
+            for j in range(i + 1, n):
+                acc -= A[i, j] * x[j]
+            x[i] = acc / A[i, i]
+        viol = 0.0
+        umax = 1.0
+        for e in range(ne):
+            if nonlin[e] == 0:
+                continue
+            u = -E0[e]
+            for j in range(n):
+                u += WC[e, j] * x[j]
+            umax = max(umax, abs(u))
+            if s[e] > 0:
+                viol = max(viol, gap[e] - u)
+            elif s[e] < 0:
+                viol = max(viol, u + gap[e])
+            else:
+                viol = max(viol, abs(u) - gap[e])
+        if viol <= 1e-12 * umax:
+            for i in range(n):
+                out[i] = x[i]
+            return 1
+        if viol < best:
+            best = viol
+            for i in range(n):
+                out[i] = x[i]
+            found = 1
+    if found == 0:
+        for i in range(n):
+            out[i] = 0.0
+    return 0
+
+
+@njit(cache=True)
 def osc_table(nsp, hs, table):
     """``table[k] = [1, cos(2 pi r_jk / nsp), sin(...), ...]`` with ``r_jk = h_j k mod nsp``:
     the exact oscillator states at the grid points of one period (each angle's cosine and

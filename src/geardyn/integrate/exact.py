@@ -204,6 +204,7 @@ class _Static:
     base: np.ndarray
     crow: np.ndarray
     forcing: tuple
+    forcing_arr: np.ndarray
     w_r: float
     c_norm: float
     e_norm: np.ndarray
@@ -257,10 +258,12 @@ def _static(system: System) -> _Static:
     e_norm[0] = float(np.sum(ml_norm * (np.abs(EO[:, 0]) + gap)))
     for j in range(m):
         e_norm[1 + j] = float(np.sum(ml_norm * np.hypot(EO[:, 1 + 2 * j], EO[:, 2 + 2 * j])))
+    forcing_arr = np.array(forcing, dtype=float).reshape(-1, 6)
     st = _Static(n=n, m=m, N=N, ne=ne, hs=hs_int.astype(float), hs_int=hs_int, Minv=Minv,
                  MK=MK, MC=MC, ML=ML, WC=WC, EO=EO, gap=gap, nonlin=nonlin,
                  base=np.where(nonlin == 1, 0, 1).astype(np.int64), crow=crow,
-                 forcing=tuple(forcing), w_r=w_r, c_norm=float(np.linalg.norm(MC, 2)),
+                 forcing=tuple(forcing), forcing_arr=forcing_arr, w_r=w_r,
+                 c_norm=float(np.linalg.norm(MC, 2)),
                  e_norm=e_norm)
     if len(_STATIC) >= 16:
         _STATIC.pop(next(iter(_STATIC)))
@@ -290,31 +293,12 @@ class ExactPropagator:
         n, m, N, ne = st.n, st.m, st.N, st.ne
         self.n, self.m, self.N, self.n_elements = n, m, N, ne
         self._static = st
-        # forcing (W**omega_power included) and its W-derivative, in the oscillator layout
-        F = np.zeros((n, 1 + 2 * m))
-        Fw = np.zeros((n, 1 + 2 * m))
-        for dof, cc, cs, vc, vs, pw in st.forcing:
-            scale = W**pw
-            rate = pw * W ** (pw - 1) if pw else 0.0
-            F[dof, cc] += scale * vc
-            Fw[dof, cc] += rate * vc
-            if cs >= 0:
-                F[dof, cs] += scale * vs
-                Fw[dof, cs] += rate * vs
-        MF = st.Minv @ F
-        MFW = st.Minv @ Fw
-        om = st.hs * W
-        # scaling D: x by the highest stiffness rate, each oscillator pair by its largest
-        # coupling into the accelerations over that rate (module docstring)
-        w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, float(np.max(om, initial=0.0)), 1.0)
-        d = np.ones(N)
-        d[:n] = w_r
-        c0 = math.sqrt(float(MF[:, 0] @ MF[:, 0])) + st.e_norm[0]
-        d[2 * n] = c0 / w_r if c0 > 0 else 1.0
-        for j in range(m):
-            blk = MF[:, 1 + 2 * j: 3 + 2 * j]
-            cj = math.sqrt(float(np.sum(blk * blk))) + st.e_norm[1 + j]
-            d[2 * n + 1 + 2 * j: 2 * n + 3 + 2 * j] = cj / w_r if cj > 0 else 1.0
+        MF = np.empty((n, 1 + 2 * m))
+        MFW = np.empty((n, 1 + 2 * m))
+        d = np.empty(N)
+        om = np.empty(m)
+        K.setup_frequency(W, st.forcing_arr, st.Minv, st.w_r, st.c_norm, st.e_norm, st.hs, n,
+                          MF, MFW, d, om)
         self.scaling = d
         T = 2.0 * np.pi / W
         self.period = T
@@ -339,8 +323,9 @@ class ExactPropagator:
         K.osc_table(nsp, st.hs_int, table)
         self._table = table
         crow = st.crow
-        cdrow = crow @ L  # u' = c L y: the same in every contact state (u is C^1)
-        ctn = np.sqrt(np.sum((crow / d) ** 2, axis=1))
+        cdrow = np.empty((ne, N))  # u' = c L y: the same in every contact state (u is C^1)
+        ctn = np.empty(ne)
+        K.gap_rows(crow, L, d, cdrow, ctn)
         self._crow, self._cdrow = crow, cdrow
         self._nonlin = st.nonlin
         self._gap = st.gap
@@ -417,30 +402,13 @@ class ExactPropagator:
         """The equilibrium under the mean forcing and mean offsets at rest, ``z = [x, 0]``:
         per contact state ``s``, ``K_s x = B_s[:, 0]`` (the constant column of the generator),
         the first ``s`` whose solution is consistent with itself (as
-        :func:`~geardyn.integrate.static_equilibrium`, which it reproduces)."""
-        n = self.n
+        :func:`~geardyn.integrate.static_equilibrium`, which it reproduces;
+        :func:`._exact_kernels.static_state`)."""
         st = self._static
-        nl = np.flatnonzero(st.nonlin)
-        best, best_v = None, np.inf
-        for idx in range(3 ** nl.size):
-            s = st.base.copy()
-            for k, e in enumerate(nl):
-                s[e] = (idx // 3**k) % 3 - 1
-            L = self.generator_cached(s)
-            try:
-                x = np.linalg.solve(-L[n:2 * n, :n], L[n:2 * n, 2 * n])
-            except np.linalg.LinAlgError:
-                continue
-            u = st.WC @ x - st.EO[:, 0]
-            b = st.gap
-            viol = np.where(s > 0, np.maximum(b - u, 0.0), np.where(
-                s < 0, np.maximum(u + b, 0.0), np.maximum(np.abs(u) - b, 0.0)))
-            v = float(np.max(np.where(st.nonlin == 1, viol, 0.0), initial=0.0))
-            if v <= 1e-12 * max(1.0, float(np.max(np.abs(u), initial=0.0))):
-                return np.concatenate([x, np.zeros(n)])
-            if v < best_v:
-                best, best_v = x, v
-        return np.concatenate([best if best is not None else np.zeros(n), np.zeros(n)])
+        x = np.empty(self.n)
+        K.static_state(st.MK, np.ascontiguousarray(self._sysf[2][:, 0]), st.ML, st.WC,
+                       np.ascontiguousarray(st.EO[:, 0]), st.gap, st.nonlin, x)
+        return np.concatenate([x, np.zeros(self.n)])
 
     def generator_cached(self, s) -> np.ndarray:
         """:meth:`generator`, kept per contact state."""
