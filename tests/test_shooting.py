@@ -390,3 +390,29 @@ def test_frequency_derivative_of_the_problem_matches_finite_differences():
     dA[j] = 1e-6
     fd = (prob.evaluate(A + dA, 0.9)[0] - prob.evaluate(A - dA, 0.9)[0]) / 2e-6
     assert np.max(np.abs(JA[:, j] - fd)) < 1e-7
+
+
+def test_gear_pair_folds_and_period_doubling_agree_with_converging_harmonic_balance():
+    """The paper preset (hardening by contact, the seed's jump phenomenon): the two folds and
+    the period doubling of the shooting continuation are the limit of HB's (measured in
+    omega: the folds off by 2.6e-7 at 10 harmonics and 1.4e-9 / 7e-11 at 40, the period
+    doubling by 3.6e-6 and 5.5e-8)."""
+    gs = g.preset("paper").to_system()
+    s = gs.system
+    a, b = gs.base_frequency(0.2), gs.base_frequency(0.45)
+    o = shoot(s, a)
+    prob = ShootingFrequencyProblem(s)
+    sh = trace(prob, prob.unknowns(o), a, b, stability=floquet_of, n_dof=2)
+    assert sh.stop_reason.startswith("reached")
+
+    def points(br):
+        return {k: sorted(x.lam for x in br.special_points if x.kind == k)
+                for k in ("fold", "period_doubling")}
+
+    ref = points(sh)
+    assert len(ref["fold"]) == 2 and len(ref["period_doubling"]) == 1
+    err = {}
+    for n in (10, 40):
+        got = points(frequency_response(s, a, b, n))
+        err[n] = max(abs(u - v) for k in ref for u, v in zip(ref[k], got[k], strict=True))
+    assert err[40] < err[10] / 10 and err[40] < 1e-5 * b
