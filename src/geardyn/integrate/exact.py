@@ -611,10 +611,6 @@ class ExactPropagator:
         g = r["log_growth"][int(n_warm):]
         return float(np.sum(g) / (g.size * self.period)), g, r["y"][:n2].copy()
 
-    def run_stats(self) -> dict:
-        return {"grid_steps_per_period": self.steps_per_period, "h": self.h,
-                "norm_bound": self.norm_bound}
-
 
 def run_exact(system: System, omega: float, n_periods: int, x0: np.ndarray, v0: np.ndarray,
               plan, steps_per_period: int, options: ExactOptions | None = None,
