@@ -10,6 +10,8 @@ The public API (imported lazily, so that ``import geardyn`` and the CLI start fa
   :class:`ContinuationOptions`;
 - stability: :func:`floquet`, :func:`hill`;
 - time integration: :func:`simulate`, :func:`steady_state`, :class:`TimeResponse`;
+- shooting on the exact Poincare map: :func:`shoot`, :class:`PeriodicOrbit`,
+  :class:`ShootingOptions`;
 - studies (:mod:`geardyn.studies`: one call each, a result that writes itself): ``solve``,
   ``frc``, ``simulation``, ``comparison``, ``bifurcation``, ``basins``; :func:`problem` builds
   the resolved problem they take from a preset, a config file, a GearPair or a System;
@@ -50,6 +52,9 @@ _EXPORTS = {
     "simulate": "geardyn.integrate",
     "steady_state": "geardyn.integrate",
     "TimeResponse": "geardyn.integrate",
+    "shoot": "geardyn.shooting",
+    "PeriodicOrbit": "geardyn.shooting",
+    "ShootingOptions": "geardyn.shooting",
     "Status": "geardyn.status",
     "problem": "geardyn.io.config",
 }
