@@ -10,6 +10,7 @@ import pytest
 
 import geardyn as g
 from geardyn.continuation.frc import default_options, frequency_response, parameter_response, trace
+from geardyn.continuation.shooting import period_doubled_branch, period_one_defect
 from geardyn.continuation.switching import period_doubled_branch as hb_period_doubled_branch
 from geardyn.errors import ConfigError, ConvergenceError, NumericalError
 from geardyn.integrate import ReferenceOptions, simulate
@@ -19,10 +20,8 @@ from geardyn.shooting import (
     ShootingOptions,
     ShootingParameterProblem,
     floquet_of,
-    period_doubled_branch,
     shoot,
 )
-from geardyn.shooting.switching import period_one_defect
 from geardyn.stability.floquet import FloquetResult, floquet
 
 TIGHT = ReferenceOptions(rtol=1e-13, atol=1e-13)

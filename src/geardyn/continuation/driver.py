@@ -98,8 +98,12 @@ class Continuation:
             return self._structured_bordered(JA, Jl, row, corner, rhs)
         if self._kernels is None:  # chosen once: the kernels of the problem's basis
             basis = getattr(self.problem, "basis", None)
-            self._kernels = kernels.select(basis.n_harmonics if basis is not None
-                                           else JA.shape[0])
+            if basis is None:  # not harmonic balance (shooting): a small dense solve
+                from geardyn.harmonic import _kernels_np
+
+                self._kernels = _kernels_np
+            else:
+                self._kernels = kernels.select(basis.n_harmonics)
         args = [np.ascontiguousarray(a, dtype=float) for a in (JA, Jl, row)]
         try:
             return self._kernels.bordered_solve(*args, float(corner),

@@ -145,7 +145,8 @@ def _record(cont, kind: str, p: BranchPoint, q: BranchPoint,
     return SpecialPoint(kind=kind, lam=float(lam), omega=float(cont.problem.omega(lam)),
                         located=bool(ok), index=q.index if q.index else len(cont.points),
                         amplitude=float(src.solution.amplitude()), multipliers=mult,
-                        detail=detail, solution=src.solution, source_lam=float(src.lam))
+                        detail=detail, solution=src.solution, source_lam=float(src.lam),
+                        source_A=src.A)
 
 
 def detect(cont, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:

@@ -103,7 +103,8 @@ def special_record(sp: SpecialPoint) -> dict:
            "amplitude": float(sp.amplitude), "multipliers": _complex(sp.multipliers),
            "detail": sp.detail, "source": None}
     if sol is not None and sp.source_lam is not None:
-        out["source"] = {"lam": float(sp.source_lam), "A": _floats(sol.coefficients),
+        unknowns = sp.source_A if sp.source_A is not None else sol.coefficients
+        out["source"] = {"lam": float(sp.source_lam), "A": _floats(unknowns),
                          "iterations": int(sol.iterations), "residual": float(sol.residual),
                          "converged": bool(sol.converged)}
     return out
@@ -120,7 +121,8 @@ def restore_special(problem, rec: dict) -> SpecialPoint:
                         located=rec["located"], index=rec["index"],
                         amplitude=rec["amplitude"],
                         multipliers=list(_uncomplex(rec["multipliers"])), detail=rec["detail"],
-                        solution=sol, source_lam=None if src is None else src["lam"])
+                        solution=sol, source_lam=None if src is None else src["lam"],
+                        source_A=None if src is None else np.array(src["A"], dtype=float))
 
 
 def restore(cont, state: dict) -> None:

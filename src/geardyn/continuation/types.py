@@ -88,6 +88,9 @@ class SpecialPoint:
     #: continuation parameter of ``solution`` (the branch point it was taken from; ``lam`` is
     #: interpolated when the point is only bracketed)
     source_lam: float | None = field(default=None, repr=False, compare=False)
+    #: the problem's unknowns at that branch point (HB coefficients, or a shooting state):
+    #: what a journal saves to rebuild ``solution``
+    source_A: Any = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
         mult = [[float(np.real(m)), float(np.imag(m))] for m in self.multipliers]

@@ -7,7 +7,8 @@
 * :class:`ShootingFrequencyProblem` and :class:`ShootingParameterProblem` plug shooting into
   the continuation driver (:func:`geardyn.continuation.frc.trace` with
   ``stability=floquet_of``);
-* :func:`period_doubled_branch` switches to the period-2 branch at a period doubling.
+* continuation by shooting (frequency and parameter responses, period-2 branch switching)
+  lives one layer up, in :mod:`geardyn.continuation.shooting`.
 """
 
 from geardyn.shooting.newton import ShootingOptions, shoot, shooting_scale
@@ -17,7 +18,6 @@ from geardyn.shooting.problem import (
     ShootingParameterProblem,
     floquet_of,
 )
-from geardyn.shooting.switching import period_doubled_branch, period_doubled_orbit
 
 __all__ = [
     "PeriodicOrbit",
@@ -25,8 +25,6 @@ __all__ = [
     "ShootingOptions",
     "ShootingParameterProblem",
     "floquet_of",
-    "period_doubled_branch",
-    "period_doubled_orbit",
     "shoot",
     "shooting_scale",
 ]

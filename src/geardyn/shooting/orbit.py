@@ -29,6 +29,7 @@ from geardyn.stability.floquet import (
     real_if_close,
     sort_by_modulus,
 )
+from geardyn.status import Outcome, Status
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def evaluate_knots(prop: ExactPropagator, knots: Knots, taus: np.ndarray) -> np.
 
 
 @dataclass(frozen=True)
-class PeriodicOrbit:
+class PeriodicOrbit(Outcome):
     """A periodic orbit of period ``periods * T`` (``T = 2 pi / W``) found by shooting.
 
     ``state`` is ``z = [x, v]`` at ``tau = 0``; ``monodromy`` the exact Jacobian of the
@@ -117,6 +118,15 @@ class PeriodicOrbit:
         object.__setattr__(self, "_memo", {})
 
     method = "shooting"
+
+    @property
+    def status(self) -> Status:
+        """:class:`~geardyn.status.Status` of the shooting Newton that found the orbit."""
+        if self.converged:
+            return Status.SUCCESS
+        text = self.message.lower()
+        return (Status.MAX_ITERATIONS if "iterations" in text else
+                Status.NONFINITE if "finite" in text else Status.STAGNATED)
 
     # -- time --------------------------------------------------------------------------------
     @property

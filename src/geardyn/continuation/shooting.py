@@ -1,4 +1,12 @@
-"""Branch switching at a period-doubling point of a shooting branch.
+"""Continuation of periodic orbits by shooting on the exact Poincare map: frequency and
+parameter responses (:func:`frequency_response`, :func:`parameter_response`) through the same
+driver as harmonic balance, and branch switching at a period-doubling point.
+
+Shooting problems (:mod:`geardyn.shooting.problem`) implement the driver's protocol with the
+orbit's state as unknowns and its exact monodromy as Jacobian; the driver detects folds,
+period doublings, Neimark-Sacker and grazing points on them exactly as on HB branches.
+
+Branch switching at a period-doubling point of a shooting branch:
 
 At a period-doubling orbit ``z*`` (a Floquet multiplier at ``-1`` with eigenvector ``phi``)
 the twice-iterated map ``P^2`` has the multiplier ``+1`` along ``phi`` (``Phi^2 phi = phi``):
@@ -11,15 +19,23 @@ branch is recognised by ``|P(z) - z|`` (zero on it) and avoided by trying both s
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from geardyn.continuation.driver import BranchPoint, Continuation, ContinuationOptions
-from geardyn.continuation.frc import Branch
+from geardyn.continuation.frc import Branch, default_options, trace
 from geardyn.errors import NumericalError
 from geardyn.integrate.exact import ExactOptions
-from geardyn.shooting.newton import shooting_scale
+from geardyn.model.system import System
+from geardyn.shooting.newton import ShootingOptions, shoot, shooting_scale
 from geardyn.shooting.orbit import PeriodicOrbit
-from geardyn.shooting.problem import ShootingFrequencyProblem, floquet_of
+from geardyn.shooting.problem import (
+    ShootingFrequencyProblem,
+    ShootingParameterProblem,
+    floquet_of,
+)
+from geardyn.status import Status
 
 
 def period_one_defect(orbit: PeriodicOrbit) -> float:
@@ -109,7 +125,8 @@ def _follow(cont: Continuation, first: BranchPoint, direction: int, meta: dict) 
             reason = f"rejoined the period-1 branch at W = {p.lam:.8g}"
             break
     return Branch(tuple(cont.points), tuple(cont.special_points), reason or cont.stop_reason,
-                  "omega", meta={**meta, "direction": direction})
+                  "omega", meta={**meta, "direction": direction},
+                  status=Status.SUCCESS if reason else cont.status, driver=cont)
 
 
 def period_doubled_orbit(orbit: PeriodicOrbit, options: ContinuationOptions, **kw
@@ -117,3 +134,65 @@ def period_doubled_orbit(orbit: PeriodicOrbit, options: ContinuationOptions, **k
     """The first period-2 orbit of :func:`period_doubled_branch` past the bifurcation."""
     br = period_doubled_branch(orbit, options, **kw)
     return br.points[min(1, len(br.points) - 1)].solution
+
+
+def frequency_response(
+    system: System,
+    W_from: float,
+    W_to: float,
+    *,
+    periods: int = 1,
+    shooting: ShootingOptions | None = None,
+    options: ContinuationOptions | None = None,
+    stability: bool = True,
+    initial=None,
+    resume: dict | None = None,
+    on_state=None,
+) -> Branch:
+    """Amplitude-frequency curve of ``system`` for base frequencies ``W_from -> W_to`` by
+    shooting continuation: every point an exact periodic orbit (period ``periods`` base
+    periods) with its exact Floquet multipliers; the first by :func:`geardyn.shoot` from
+    ``initial`` (default: the static state and a transient). ``resume``, ``on_state``: see
+    :func:`geardyn.continuation.frc.trace`. Needs time-invariant element stiffness."""
+    shooting = shooting or ShootingOptions()
+    problem = ShootingFrequencyProblem(system, periods=periods, options=shooting.exact)
+    A0 = None
+    if resume is None:
+        start = shoot(system, W_from, periods=periods, initial=initial, options=shooting)
+        A0 = problem.unknowns(start.state)
+    if options is None:
+        options = default_options(W_from, W_to, tol=max(shooting.tol, 1e-11))
+    return trace(problem, A0, W_from, W_to, options=options,
+                 stability=floquet_of if stability else None, n_dof=system.n_dof,
+                 resume=resume, on_state=on_state)
+
+
+def parameter_response(
+    build: Callable[[float], System],
+    name: str,
+    W: float,
+    p_from: float,
+    p_to: float,
+    *,
+    periods: int = 1,
+    shooting: ShootingOptions | None = None,
+    options: ContinuationOptions | None = None,
+    stability: bool = True,
+    initial=None,
+    resume: dict | None = None,
+    on_state=None,
+) -> Branch:
+    """Continuation by shooting in a model parameter ``name`` at fixed ``W`` (``build(value)``
+    gives the system); see :func:`frequency_response`."""
+    shooting = shooting or ShootingOptions()
+    problem = ShootingParameterProblem(build, W, p_from, periods=periods,
+                                       options=shooting.exact)
+    A0 = None
+    if resume is None:
+        start = shoot(build(p_from), W, periods=periods, initial=initial, options=shooting)
+        A0 = problem.unknowns(start.state)
+    if options is None:
+        options = default_options(p_from, p_to, tol=max(shooting.tol, 1e-11))
+    return trace(problem, A0, p_from, p_to, options=options,
+                 stability=floquet_of if stability else None, n_dof=build(p_from).n_dof,
+                 parameter=name, resume=resume, on_state=on_state)
