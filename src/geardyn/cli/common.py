@@ -105,6 +105,14 @@ def add_problem_options(parser: argparse.ArgumentParser) -> None:
     add_debug_option(parser)
 
 
+def add_solver_option(parser: argparse.ArgumentParser) -> None:
+    """``--solver hb|shooting`` (the ``[solver] solver`` key)."""
+    parser.add_argument("--solver", choices=("hb", "shooting"),
+                        help="periodic solver: hb (harmonic balance, default) or shooting "
+                        "(Newton on the exact Poincare map: exact orbits and multipliers; "
+                        "time-invariant element stiffness); config key solver.solver")
+
+
 def add_output_options(parser: argparse.ArgumentParser, *, required: bool = True) -> None:
     """``--out DIR`` and ``--force``."""
     g = parser.add_argument_group("output")

@@ -12,8 +12,10 @@ NAME = "frc"
 HELP = "amplitude-frequency curve by continuation, with stability, folds, jumps, impacts"
 DESCRIPTION = """\
 Trace the periodic steady states from --from to --to by pseudo-arclength continuation of the
-harmonic balance solution (through every turning point), with the Floquet multipliers of every
-point (exact monodromy of the piecewise-linear flow), and write to --out DIR:
+harmonic balance solution (--solver hb, default) or of the exact periodic orbit found by
+shooting on the exact Poincare map (--solver shooting: time-invariant element stiffness),
+through every turning point, with the Floquet multipliers of every point (exact monodromy of
+the piecewise-linear flow), and write to --out DIR:
   frc.csv      one row per point: omega,omega_mesh,amplitude,q_max,q_min,q_mean,rms_dte_m,
                stable,impact,max_multiplier,branch,period,omega_base,iterations,step
                (with --param NAME a leading NAME column;
@@ -96,13 +98,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-stability", action="store_true",
                         help="skip the Floquet multipliers (faster; stable column empty)")
     common.add_problem_options(parser)
+    common.add_solver_option(parser)
     common.add_output_options(parser)
 
 
 #: the option names of the study's inputs, for its error messages
 OPTION_NAMES = {"start": "--from", "stop": "--to", "param": "--param", "omega": "--omega",
                 "family": "--family", "max_points": "--max-points", "step": "--step",
-                "max_step": "--max-step"}
+                "max_step": "--max-step", "solver": "--solver"}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,12 +117,13 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.studies.curves import JOURNAL, FRCOptions, check_options, frc, study_identity
 
-    problem = common.resolve_problem(args)
-    common.warn_risky(problem, harmonic_balance=True)
+    problem = common.resolve_problem(args, solver={"solver": args.solver})
+    common.warn_risky(problem, harmonic_balance=problem.solver.solver == "hb")
     options = FRCOptions(args.start, args.stop, args.param, args.omega,
                          (args.family[0], tuple(args.family[1])) if args.family else None,
                          args.compare_linear, args.period_doubling, args.max_points,
-                         args.step, args.max_step, not args.no_stability, args.at or ())
+                         args.step, args.max_step, not args.no_stability, args.at or (),
+                         problem.solver.solver)
     check_options(problem, options, OPTION_NAMES)  # before the output folder is touched
     out = common.open_output(args, NAME, study_identity(problem, options))
     attrs = {"command_line": common.command_line(args)}
@@ -129,6 +133,7 @@ def _run(args: argparse.Namespace, figures) -> int:
                      period_doubling=args.period_doubling, max_points=args.max_points,
                      step=args.step, max_step=args.max_step,
                      stability=not args.no_stability, at=args.at or (),
+                     solver=problem.solver.solver,
                      journal=out.file(JOURNAL),
                      progress=lambda e: status.update(_describe(e)), names=OPTION_NAMES)
         result.write(out, figures=figures, attrs=attrs)

@@ -10,9 +10,13 @@ NAME = "solve"
 HELP = "one periodic steady state at a frequency (harmonic balance)"
 DESCRIPTION = """\
 Solve for the periodic steady state at one frequency by the incremental harmonic balance
-method and write to --out DIR:
-  solution.json  frequencies, harmonic numbers, Fourier coefficients per DOF, converged,
-                 iterations, residual, impact regime per element, every parameter used
+method (--solver hb, default) or by shooting on the exact Poincare map of the event-driven
+exact integrator (--solver shooting: the exact orbit and its exact Floquet multipliers, for
+time-invariant element stiffness) and write to --out DIR:
+  solution.json  frequencies, harmonic numbers, Fourier coefficients per DOF (of the exact
+                 orbit with --solver shooting), converged, iterations, residual, extremes and
+                 impact regime per element, the Floquet multipliers (floquet: multipliers,
+                 moduli, max_modulus, stable), every parameter used
   waveform.csv   one period: tau,x1,x2,q,dte_m,u,v1,v2 (gear pair) or
                  tau,x1..xn,q1..qm,u1..um,v1..vn (generic system)
   waveform.png   the waveform;  solution.nc  all of it as a netCDF dataset (xarray reads it)
@@ -30,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frequency, dimensionless: w1/w0 for a gear pair, the base "
                         "frequency W for a generic [system]")
     common.add_problem_options(parser)
+    common.add_solver_option(parser)
     parser.add_argument("--samples", metavar="N", type=common.positive_int,
                         help="waveform samples per period (count; default: solver.samples, "
                         "else 1024 or 8 per period of the highest harmonic if more)")
@@ -55,13 +60,18 @@ def _run(args: argparse.Namespace, figures) -> int:
     from geardyn.studies.steady import solve
 
     # every input is validated before the output folder is touched
-    problem = common.resolve_problem(args, solver={"samples": args.samples})
-    common.warn_risky(problem)
+    problem = common.resolve_problem(args, solver={"samples": args.samples,
+                                                   "solver": args.solver})
+    common.warn_risky(problem, harmonic_balance=problem.solver.solver == "hb")
     omega, _, _ = checked_frequency(args, problem)
+    if problem.solver.solver == "shooting":  # bad input fails before the folder is made
+        from geardyn.integrate.exact import require_time_invariant
+
+        require_time_invariant(problem.system, "--solver shooting", "--solver hb")
     out = common.open_output(args, NAME, {"omega": omega, "preset": problem.preset,
                                           "problem": problem.document})
     with out.guard():
-        result = solve(problem, omega, names={"omega": "--omega"})
+        result = solve(problem, omega, names={"omega": "--omega", "solver": "--solver"})
         result.write(out, figures=figures, attrs={"command_line": common.command_line(args)})
         sol = result.solution
         out.complete(converged=True, iterations=sol.iterations, residual=sol.residual,

@@ -23,7 +23,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from geardyn.continuation.driver import BranchPoint, Continuation, ContinuationOptions
+from geardyn.continuation.driver import (
+    BranchPoint,
+    Continuation,
+    ContinuationOptions,
+    status_of,
+)
 from geardyn.continuation.frc import Branch, default_options, trace
 from geardyn.errors import NumericalError
 from geardyn.integrate.exact import ExactOptions
@@ -35,7 +40,6 @@ from geardyn.shooting.problem import (
     ShootingParameterProblem,
     floquet_of,
 )
-from geardyn.status import Status
 
 
 def period_one_defect(orbit: PeriodicOrbit) -> float:
@@ -62,6 +66,8 @@ def period_doubled_branch(
     step: float | None = None,
     exact: ExactOptions | None = None,
     min_defect: float = 1e-6,
+    resume: dict | None = None,
+    on_state=None,
 ) -> Branch:
     """Trace the period-2 branch born at the period-doubling orbit ``orbit`` (period 1, a
     located special point's ``solution``); ``options`` bound the new branch (``lam = W``).
@@ -70,6 +76,9 @@ def period_doubled_branch(
     (:func:`period_one_defect`) exceeds ``min_defect`` starts the branch, which is followed
     until it ends or rejoins the period-1 branch (the defect falls below 0.03 of its peak).
     Raises :class:`NumericalError` if neither sense reaches a period-2 orbit.
+    ``on_state(cont, point)`` is called with every point (see
+    :func:`geardyn.continuation.frc.trace`); ``resume`` continues a saved state, which also
+    holds the ``direction`` the branch was traced in (``branch.meta["direction"]``).
     """
     if orbit.periods != 1:
         raise NumericalError(f"period doubling: needs a period-1 orbit (got periods = "
@@ -78,10 +87,18 @@ def period_doubled_branch(
     problem = ShootingFrequencyProblem(system, periods=2, options=exact)
     stab = floquet_of if stability is True else (stability or None)
     phi, mu = flip_vector(orbit)
-    phi = problem.unknowns(phi)  # the tangent in the problem's (velocity-scaled) unknowns
-    phi /= np.linalg.norm(phi)
+    meta = {"born_at": orbit.omega, "period": 2, "flip_multiplier": [mu.real, mu.imag]}
     W = orbit.omega
     z0 = problem.unknowns(orbit.state)
+    if resume is not None:
+        from geardyn.continuation.journal import restore
+
+        opts = ContinuationOptions(**{**options.__dict__, "direction": resume["direction"]})
+        cont = Continuation(problem, z0, W, opts, stability=stab, n_dof=system.n_dof)
+        restore(cont, resume)
+        return _follow(cont, resume["direction"], meta, on_state)
+    phi = problem.unknowns(phi)  # the tangent in the problem's (velocity-scaled) unknowns
+    phi /= np.linalg.norm(phi)
     ds = step if step is not None else options.ds
     for sign in (1.0, -1.0):
         cont = Continuation(problem, z0, W, options, stability=stab, n_dof=system.n_dof)
@@ -101,32 +118,41 @@ def period_doubled_branch(
         opts = ContinuationOptions(**{**options.__dict__, "direction": direction})
         cont.options = opts
         cont.A0, cont.lam0 = first.A, first.lam
-        return _follow(cont, first, direction, {"born_at": W, "period": 2,
-                                                "flip_multiplier": [mu.real, mu.imag]})
+        first = BranchPoint(0, first.lam, first.A, first.tangent, first.iterations, first.ds,
+                            first.solution, first.stability)
+        cont.restore([first], [], opts.ds)
+        if on_state is not None:
+            on_state(cont, first)
+        return _follow(cont, direction, meta, on_state)
     raise NumericalError(f"period doubling at W={W:.6g}: no period-2 orbit found along the "
                          f"flip eigenvector (multiplier {mu:.4g})")
 
 
-def _follow(cont: Continuation, first: BranchPoint, direction: int, meta: dict) -> Branch:
-    """Continue from ``first`` until the branch ends or rejoins the period-1 branch."""
-    first = BranchPoint(0, first.lam, first.A, first.tangent, first.iterations, first.ds,
-                        first.solution, first.stability)
-    cont.restore([first], [], cont.options.ds)
-    d0 = peak = period_one_defect(first.solution)
+def _follow(cont: Continuation, direction: int, meta: dict, on_state) -> Branch:
+    """Continue ``cont`` (its points restored) until the branch ends or rejoins the period-1
+    branch."""
+    defects = [period_one_defect(p.solution) for p in cont.points]
+    d0, peak = defects[0], max(defects)
     reason = None
-    for p in cont:
-        d = period_one_defect(p.solution)
-        peak = max(peak, d)
-        # back at a period doubling of the period-1 branch (beyond it lies the time-shifted
-        # copy of this branch): the defect, an amplitude, falls like sqrt(|W - W_pd|); 0.03
-        # of its peak is the harmonic-balance rule (odd-harmonic energy below 1e-3 of its
-        # peak) in amplitude, once the branch has grown away from its birth
-        if peak > 20.0 * d0 and d < 0.03 * peak:
-            reason = f"rejoined the period-1 branch at W = {p.lam:.8g}"
-            break
+    if cont._restored:  # a finished branch
+        reason = cont._restored
+    else:
+        for p in cont:
+            d = period_one_defect(p.solution)
+            peak = max(peak, d)
+            # back at a period doubling of the period-1 branch (beyond it lies the
+            # time-shifted copy of this branch): the defect, an amplitude, falls like
+            # sqrt(|W - W_pd|); 0.03 of its peak is the harmonic-balance rule (odd-harmonic
+            # energy below 1e-3 of its peak) in amplitude, once the branch has grown away
+            if peak > 20.0 * d0 and d < 0.03 * peak:
+                reason = f"rejoined the period-1 branch at W = {p.lam:.8g}"
+            if on_state is not None:
+                on_state(cont, p)
+            if reason is not None:
+                break
     return Branch(tuple(cont.points), tuple(cont.special_points), reason or cont.stop_reason,
                   "omega", meta={**meta, "direction": direction},
-                  status=Status.SUCCESS if reason else cont.status, driver=cont)
+                  status=status_of(reason) if reason else cont.status, driver=cont)
 
 
 def period_doubled_orbit(orbit: PeriodicOrbit, options: ContinuationOptions, **kw

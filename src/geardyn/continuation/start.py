@@ -16,10 +16,11 @@ import numpy as np
 from geardyn.continuation.driver import Continuation
 from geardyn.continuation.problem import ParameterProblem
 from geardyn.continuation.types import ContinuationOptions
-from geardyn.errors import ConvergenceError
+from geardyn.errors import ConvergenceError, NumericalError
 from geardyn.harmonic import newton
 from geardyn.harmonic.basis import HarmonicBasis
 from geardyn.harmonic.newton import HBOptions, NewtonResult
+from geardyn.harmonic.residual import HBProblem
 from geardyn.harmonic.solution import PeriodicSolution
 from geardyn.model.system import System
 from geardyn.status import Status
@@ -50,6 +51,42 @@ def excitation_homotopy(system: System, basis: HarmonicBasis, omega: float, A0: 
                         f"converged (excitation homotopy, {len(points)} steps)", Status.SUCCESS)
 
 
+def shooting_start(system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray,
+                   options: HBOptions) -> NewtonResult | None:
+    """Newton from the exact periodic orbit (:func:`geardyn.shoot` from the static state) in
+    the basis: the fast cold start where the static guess fails and the excitation homotopy
+    would take hundreds of continuation steps. ``None`` when the exact method does not apply
+    (a time-varying element stiffness) or shooting does not converge."""
+    from geardyn.integrate.exact import applies
+    from geardyn.shooting import shoot
+
+    if not applies(system):
+        return None
+    try:
+        orbit = shoot(system, omega, periods=basis.subharmonic, raise_on_failure=False)
+    except (ArithmeticError, NumericalError):
+        return None
+    if not orbit.converged:
+        return None
+    problem = HBProblem(system, basis, method=options.method, aft_samples=options.aft_samples)
+    A = newton.resize_coefficients(orbit, system.n_dof, basis).ravel()
+    res = newton._newton_on(problem, omega, A, options)
+    if not res.converged:
+        return None
+    return NewtonResult(res.A, True, res.iterations, res.residual, res.history,
+                        f"converged (from the exact shooting orbit, {orbit.iterations} shooting "
+                        f"iterations)", Status.SUCCESS)
+
+
+def _cold_start(system, basis, omega, A0, options) -> NewtonResult | None:
+    """The fallbacks of a failed cold start, fastest first: the shooting orbit, then the
+    excitation homotopy."""
+    res = shooting_start(system, basis, omega, A0, options) if options.shooting_start else None
+    if res is None and options.homotopy:
+        res = excitation_homotopy(system, basis, omega, A0, options)
+    return res
+
+
 def solve_periodic(
     system: System,
     omega: float,
@@ -60,8 +97,9 @@ def solve_periodic(
     raise_on_failure: bool = True,
 ) -> PeriodicSolution:
     """Periodic steady state of ``system`` at base frequency ``W = omega`` by IHBM (seed
-    Eq. 11-18), from the static equilibrium (or ``initial``), with the excitation homotopy
-    as the fallback of a cold start (``options.homotopy``, default on).
+    Eq. 11-18), from the static equilibrium (or ``initial``); when Newton fails from there,
+    from the exact orbit found by shooting (``options.shooting_start``, time-invariant element
+    stiffness), else by the excitation homotopy (``options.homotopy``).
 
     The arguments are those of :func:`geardyn.harmonic.newton.solve_periodic`: ``basis`` a
     :class:`HarmonicBasis` or a harmonic count (default
@@ -72,9 +110,9 @@ def solve_periodic(
     that says what to try.
     """
     options = options or HBOptions()
+    fallback = _cold_start if (options.homotopy or options.shooting_start) else None
     return newton.solve_periodic(system, omega, basis, options, initial,
-                                 raise_on_failure=raise_on_failure,
-                                 fallback=excitation_homotopy if options.homotopy else None)
+                                 raise_on_failure=raise_on_failure, fallback=fallback)
 
 
 __all__ = ["excitation_homotopy", "solve_periodic"]

@@ -33,6 +33,9 @@ class HBOptions:
     arclength continuation (its iterations are added to ``iterations``); the homotopy is a
     continuation, so it is applied by :func:`geardyn.continuation.start.solve_periodic` (the
     public ``geardyn.solve_periodic``), not by this module's Newton solver.
+    ``shooting_start``: there, before the homotopy, start from the exact periodic orbit found
+    by shooting when the element stiffness is time-invariant (its Fourier coefficients are
+    the HB solution to the truncation error, so Newton converges in a few steps).
     """
 
     tol: float = 1e-10
@@ -41,6 +44,7 @@ class HBOptions:
     aft_samples: int | None = None
     max_halvings: int = 30
     homotopy: bool = True
+    shooting_start: bool = True
 
     def __post_init__(self) -> None:
         require(np.isfinite(self.tol) and 0 < self.tol < 1, "tol", "in (0, 1)", self.tol)

@@ -215,15 +215,35 @@ class _Static:
 _STATIC: dict[int, tuple[System, _Static]] = {}
 
 
+def varying_element(system: System) -> int | None:
+    """Index of the first element whose stiffness varies in time (``None``: the exact method
+    applies, every contact state being linear time-invariant)."""
+    for i, e in enumerate(system.backlash):
+        if e.stiffness_variation and e.stiffness != 0.0:
+            return i
+    return None
+
+
+def applies(system: System) -> bool:
+    """Whether the exact (and shooting) methods apply: no element stiffness varies in time.
+    The rule of the problem that picks them by default, never of the machine."""
+    return varying_element(system) is None
+
+
+def require_time_invariant(system: System, what: str = "method exact",
+                           other: str = "method newmark") -> None:
+    """A one-line :class:`ConfigError` naming ``other`` when the exact method does not apply."""
+    i = varying_element(system)
+    if i is not None:
+        raise ConfigError(f"{what}: needs time-invariant element stiffness "
+                          f"(system.backlash[{i + 1}].stiffness_variation is set); use {other}")
+
+
 def _static(system: System) -> _Static:
     hit = _STATIC.get(id(system))
     if hit is not None and hit[0] is system:
         return hit[1]
-    for i, e in enumerate(system.backlash):
-        if e.stiffness_variation and e.stiffness != 0.0:
-            raise ConfigError(
-                f"method exact: needs time-invariant element stiffness "
-                f"(system.backlash[{i + 1}].stiffness_variation is set); use method newmark")
+    require_time_invariant(system)
     ex = Excitation.from_system(system, 1.0)
     n, ne = system.n_dof, system.n_elements
     hs_int = np.asarray(ex.harmonics, dtype=np.int64)

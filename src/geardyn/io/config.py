@@ -134,6 +134,12 @@ class SolverSection(_Section):
         1, ge=1, le=16,
         description="period of the sought solution in base periods (2: period-2 orbit)",
     )
+    solver: Literal["hb", "shooting"] = Field(
+        "hb",
+        description="periodic solver of solve and frc: 'hb' (incremental harmonic balance with "
+        "the dead-zone projection 'method') or 'shooting' (Newton on the exact Poincare map of "
+        "the event-driven exact integrator; needs time-invariant element stiffness)",
+    )
 
 
 class TermSection(_Section):

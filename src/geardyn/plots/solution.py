@@ -57,8 +57,11 @@ def waveform_figure(problem: Problem, sol: Any, omega: float,
 def figure_title(problem: Problem, sol: Any, omega: float) -> str:
     """Two-line title naming the frequencies, the key parameters and the solver."""
     status = "converged" if sol.converged else "NOT converged"
-    solver = (f"N = {sol.basis.n_harmonics} harmonics ({sol.method}), {status}, "
-              f"residual {sol.residual:.2e}")
+    if sol.method == "shooting":  # the exact orbit: no harmonic truncation
+        solver = f"shooting on the exact Poincare map, {status}, residual {sol.residual:.2e}"
+    else:
+        solver = (f"N = {sol.basis.n_harmonics} harmonics ({sol.method}), {status}, "
+                  f"residual {sol.residual:.2e}")
     if problem.gear is not None:
         p = problem.gear.pair
         name = f"preset {problem.preset}" if problem.preset else "gear pair"

@@ -239,6 +239,20 @@ class PeriodicOrbit(Outcome):
         info = self._memo[key] = ImpactInfo(regime, flank, lo, hi, frac, switches)
         return info
 
+    def coordinate_moments(self, index: int = 0, n_samples: int = 4096) -> tuple[float, float]:
+        """Mean and RMS of the fluctuating part of ``q`` of element ``index`` over the orbit,
+        from ``n_samples`` exact uniform samples (the periodic trapezoidal rule: ``q`` is
+        ``C^2``, so the error falls like ``n_samples^-4``)."""
+        key = ("moments", index, n_samples)
+        hit = self._memo.get(key)
+        if hit is None:
+            tau = np.arange(n_samples) * (self.period / n_samples)
+            z = self.sample(tau)
+            q = self.system.backlash[index].coordinate @ z[: self.system.n_dof]
+            mean = float(np.mean(q))
+            hit = self._memo[key] = (mean, float(np.sqrt(np.mean((q - mean) ** 2))))
+        return hit
+
     def fourier(self, n_harmonics: int, n_samples: int | None = None) -> np.ndarray:
         """Real Fourier coefficients ``[a0, a1, b1, ..., aN, bN]`` per DOF (``n_dof x (2N+1)``)
         in the phase ``W tau / periods``: the layout of :class:`PeriodicSolution` (a basis

@@ -48,7 +48,7 @@ COLUMNS = ("omega", "omega_mesh", "amplitude", "q_max", "q_min", "q_mean", "rms_
 #: default names of the inputs in error messages (the command line passes its options')
 NAMES = {"start": "start", "stop": "stop", "param": "param", "omega": "omega",
          "family": "family", "max_points": "max_points", "step": "step",
-         "max_step": "max_step"}
+         "max_step": "max_step", "solver": "solver"}
 
 
 # -- options ----------------------------------------------------------------------------------
@@ -78,6 +78,8 @@ class FRCOptions:
     #: values of the continuation parameter at which every crossing of the traced curves
     #: is solved exactly (``at.csv``)
     at: tuple[float, ...] = ()
+    #: ``hb`` (harmonic balance) or ``shooting`` (exact orbits on the exact Poincare map)
+    solver: str = "hb"
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready description (the run fingerprint hashes it)."""
@@ -87,7 +89,8 @@ class FRCOptions:
                 "compare_linear": self.compare_linear, "max_points": self.max_points,
                 "period_doubling": self.period_doubling, "step": self.step,
                 "max_step": self.max_step, "stability": self.stability,
-                **({"at": list(self.at)} if self.at else {})}
+                **({"at": list(self.at)} if self.at else {}),
+                **({"solver": self.solver} if self.solver != "hb" else {})}
 
 
 @dataclass(frozen=True)
@@ -368,6 +371,12 @@ def check_options(problem: Any, o: FRCOptions, names: dict[str, str]) -> None:
     from geardyn.studies.parameters import is_gear_parameter, variant
 
     n = {**NAMES, **names}
+    if o.solver not in ("hb", "shooting"):
+        raise ConfigError(f"{n['solver']}: must be hb or shooting (got {o.solver!r})")
+    if o.solver == "shooting":
+        from geardyn.integrate.exact import require_time_invariant
+
+        require_time_invariant(problem.system, f"{n['solver']} shooting", f"{n['solver']} hb")
     if o.param != "omega":
         if problem.gear is not None and not is_gear_parameter(o.param):
             from geardyn.model.params import PARAMETERS
@@ -429,7 +438,8 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
         omega: float | None = None, family: tuple[str, Sequence[float]] | None = None,
         compare_linear: bool = False, period_doubling: bool = False, max_points: int = 1000,
         step: float | None = None, max_step: float | None = None, stability: bool = True,
-        at: Sequence[float] = (), journal: str | Path | None = None,
+        at: Sequence[float] = (), solver: str | None = None,
+        journal: str | Path | None = None,
         progress: Callable[[dict], None] | None = None,
         names: dict[str, str] | None = None) -> FrequencyResponse:
     """Amplitude-frequency curves of ``problem`` from ``start`` to ``stop``.
@@ -443,7 +453,10 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
     also the curve without backlash; ``period_doubling``: at every located period-doubling
     point, switch to the period-2 branch (base ``W/2``) and trace it. ``at``: values (of
     ``omega``, or of ``param``) where every crossing of the traced curves is solved exactly
-    (``at.csv``: all coexisting solutions found there, with their multipliers). ``journal``: resume
+    (``at.csv``: all coexisting solutions found there, with their multipliers). ``solver``:
+    ``hb`` (harmonic balance) or ``shooting`` (every point an exact orbit with its exact
+    multipliers; time-invariant element stiffness); default the problem's ``solver.solver``.
+    ``journal``: resume
     file (see the module text). ``progress(event)`` is called after every point with a dict
     (``curve``, ``curves``, ``label``, ``branch``, ``value``, ``points``, ``special``).
     ``names`` renames the inputs in error messages (the command line passes its options).
@@ -464,7 +477,7 @@ def frc(problem: Any, start: float, stop: float, *, param: str = "omega",
                    fam, bool(compare_linear), bool(period_doubling), int(max_points),
                    None if step is None else float(step),
                    None if max_step is None else float(max_step), bool(stability),
-                   tuple(float(v) for v in at))
+                   tuple(float(v) for v in at), solver or problem.solver.solver)
     check_options(problem, o, names or {})
     study = _Study(problem, o, journal, progress)
     study.names = {**NAMES, **(names or {})}
@@ -638,6 +651,11 @@ class _Study:
         o, spec = self.o, curve.spec
         resume, on_state, finish = self._recorder(curve, str(spec.index), 1, ctx)
         stab = o.stability
+        if o.solver == "shooting":
+            branch = self._trace_shooting(system, W, fixed, lam_from, lam_to, copt, spec,
+                                          resume, on_state)
+            finish(branch)
+            return branch
         if o.param == "omega":
             branch = frequency_response(system, lam_from, lam_to, self.basis,
                                         hb_options=self.hb_options, options=copt,
@@ -651,6 +669,25 @@ class _Study:
                                         stability=stab, resume=resume, on_state=on_state)
         finish(branch)
         return branch
+
+    def _trace_shooting(self, system, W, fixed, lam_from, lam_to, copt, spec, resume,
+                        on_state):
+        """The curve by shooting continuation (:mod:`geardyn.continuation.shooting`)."""
+        from geardyn.continuation import shooting as sc
+        from geardyn.studies.parameters import variant
+        from geardyn.studies.steady import shooting_options
+
+        o = self.o
+        kw = dict(periods=self.problem.solver.subharmonic,
+                  shooting=shooting_options(self.problem), options=copt,
+                  stability=o.stability, resume=resume, on_state=on_state)
+        if o.param == "omega":
+            return sc.frequency_response(system, lam_from, lam_to, **kw)
+
+        def build(v):
+            return variant(self.problem, {**fixed, o.param: v}, linear=spec.linear)[0]
+
+        return sc.parameter_response(build, o.param, W, lam_from, lam_to, **kw)
 
     def _recorder(self, curve: CurveResult, branch_id: str, period: int, ctx: dict,
                   journal_id: str | None = None):
@@ -737,9 +774,15 @@ class _Study:
             resume, on_state, finish = self._recorder(curve, branch_id, 2, ctx,
                                                       f"{curve.spec.index}:pd{attempt}")
             try:
-                b2 = period_doubled_branch(sp.solution, copt, hb_options=self.hb_options,
-                                           stability=self.o.stability, resume=resume,
-                                           on_state=on_state)
+                if self.o.solver == "shooting":
+                    from geardyn.continuation.shooting import period_doubled_branch as switch
+
+                    b2 = switch(sp.solution, copt, stability=self.o.stability, resume=resume,
+                                on_state=on_state)
+                else:
+                    b2 = period_doubled_branch(sp.solution, copt, hb_options=self.hb_options,
+                                               stability=self.o.stability, resume=resume,
+                                               on_state=on_state)
             except NumericalError as exc:
                 keep = [i for i, r in enumerate(curve.rows) if r.get("branch") != branch_id]
                 curve.rows[:] = [curve.rows[i] for i in keep]

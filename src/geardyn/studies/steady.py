@@ -1,10 +1,12 @@
 """One periodic steady state at one frequency (``geardyn solve``), as one library call.
 
-:func:`solve` resolves ``omega`` to the base frequency, solves the periodic steady state by
-harmonic balance (the cold start of :func:`geardyn.continuation.start.solve_periodic`, with
-the excitation homotopy as fallback), adds its Floquet multipliers, and returns a
-:class:`SteadyState` that writes ``solution.json``, ``waveform.csv``, ``solution.nc`` and
-``waveform.png``.
+:func:`solve` resolves ``omega`` to the base frequency and solves the periodic steady state
+by harmonic balance (``solver="hb"``: the cold start of
+:func:`geardyn.continuation.start.solve_periodic`) or by shooting on the exact Poincare map
+(``solver="shooting"``: :func:`geardyn.shoot`, for time-invariant element stiffness), adds its
+Floquet multipliers, and returns a :class:`SteadyState` that writes ``solution.json``,
+``waveform.csv``, ``solution.nc`` and ``waveform.png``. A shooting orbit's outputs hold its
+exact waveform and its Fourier coefficients (to the problem's harmonic count).
 """
 
 from __future__ import annotations
@@ -57,6 +59,27 @@ class SteadyState(Outcome):
         mu = np.asarray(self.stability.multipliers, dtype=complex)
         return mu[np.argsort(-np.abs(mu), kind="stable")]
 
+    @property
+    def solver(self) -> str:
+        """``hb`` or ``shooting``: what found :attr:`solution`."""
+        return "shooting" if self.solution.method == "shooting" else "hb"
+
+    def fourier_solution(self) -> Any:
+        """The solution as Fourier coefficients (a :class:`~geardyn.harmonic.solution.
+        PeriodicSolution`): the HB solution itself, or the exact orbit's coefficients to the
+        problem's harmonic count (their tables and datasets)."""
+        if self.solver == "hb":
+            return self.solution
+        from geardyn.harmonic.basis import HarmonicBasis
+        from geardyn.harmonic.solution import PeriodicSolution
+
+        orbit = self.solution
+        N = self.problem.n_harmonics
+        return PeriodicSolution(orbit.system, orbit.omega, HarmonicBasis(N, orbit.periods),
+                                orbit.fourier(N), orbit.converged, orbit.iterations,
+                                orbit.residual, "shooting", tuple(orbit.history),
+                                meta={"message": orbit.message})
+
     def waveform(self) -> dict[str, np.ndarray]:
         """``waveform.csv``: one period sampled at :attr:`samples` instants."""
         from geardyn.io.results import waveform_columns
@@ -70,6 +93,16 @@ class SteadyState(Outcome):
 
         rec = solution_record(self.problem, self.solution, self.omega, samples=self.samples,
                               **extra)
+        if self.solver == "shooting":  # the exact orbit's Fourier coefficients, HB's layout
+            f = self.fourier_solution()
+            rec.update(n_harmonics=f.basis.n_harmonics, subharmonic=f.basis.subharmonic,
+                       harmonic_numbers=f.harmonic_numbers.tolist(),
+                       coefficients={name: f.coefficients[i].tolist()
+                                     for i, name in enumerate(self.problem.system.labels)},
+                       coefficients_meaning="Fourier coefficients of the exact orbit (FFT "
+                       "of exact samples; aliasing below 1e-12)",
+                       residual_history=list(self.solution.history))
+        rec["solver_used"] = self.solver
         rec["status"] = self.status.value
         rec["message"] = self.message
         rec["floquet"] = _floquet_record(self.stability)
@@ -102,7 +135,8 @@ class SteadyState(Outcome):
         nc_attrs = {**(attrs or {}), "samples": self.samples,
                     "floquet": record["floquet"], "status": self.status.value}
         written.append(out.write_netcdf("solution.nc", solution_dataset(
-            self.problem, self.solution, self.omega, columns, record=record, attrs=nc_attrs)))
+            self.problem, self.fourier_solution(), self.omega, columns, record=record,
+            attrs=nc_attrs)))
         return written + wait()
 
     def identity(self) -> dict[str, Any]:
@@ -112,10 +146,13 @@ class SteadyState(Outcome):
     def summary(self) -> list[str]:
         """The lines ``geardyn solve`` prints."""
         sol, mesh = self.solution, self.problem.omega_mesh(self.omega)
+        how = (f"{sol.basis.n_harmonics} harmonics ({sol.method})" if self.solver == "hb"
+               else f"shooting on the exact Poincare map, {len(sol.events)} contact changes "
+               f"per orbit")
         lines = [f"solve: omega = {self.omega:.6g}, W = {self.omega_base:.6g}"
                  + (f", we/w0 = {mesh:.6g}" if mesh is not None else "")
                  + f": converged in {sol.iterations} iterations, residual {sol.residual:.2e}, "
-                 f"{sol.basis.n_harmonics} harmonics ({sol.method})"]
+                 + how]
         for item in self.record()["elements"]:
             dte = (f", dte amplitude {item['dte_amplitude_m']:.4g} m"
                    if "dte_amplitude_m" in item else "")
@@ -155,18 +192,20 @@ def check_frequency(problem: Any, omega: float, name: str = "omega") -> float:
 
 
 def solve(problem: Any, omega: float, *, samples: int | None = None, stability: bool = True,
-          raise_on_failure: bool = True, names: dict[str, str] | None = None) -> SteadyState:
+          solver: str | None = None, raise_on_failure: bool = True,
+          names: dict[str, str] | None = None) -> SteadyState:
     """The periodic steady state of ``problem`` at ``omega`` (``w1/w0`` of a gear pair, ``W``
-    of a generic system) by harmonic balance, from the static equilibrium.
+    of a generic system), from the static equilibrium.
 
     ``problem``: anything :func:`geardyn.io.config.as_problem` takes; its ``[solver]``
-    settings give the harmonics, the dead-zone method and the tolerance. ``samples``:
-    waveform samples per period (default the problem's). ``stability``: add the Floquet
-    multipliers (exact monodromy of the HB orbit). A solve that does not converge raises
-    :class:`~geardyn.errors.ConvergenceError` with its residual, or with
+    settings give the harmonics, the dead-zone method, the tolerance and the solver.
+    ``solver``: ``hb`` (harmonic balance) or ``shooting`` (the exact orbit; time-invariant
+    element stiffness only); default the problem's ``solver.solver``. ``samples``: waveform
+    samples per period (default the problem's). ``stability``: add the Floquet multipliers
+    (HB: exact monodromy of the HB orbit; shooting: of the exact orbit). A solve that does
+    not converge raises :class:`~geardyn.errors.ConvergenceError` with its residual, or with
     ``raise_on_failure=False`` returns a result with ``success`` false.
     """
-    from geardyn.continuation.start import solve_periodic
     from geardyn.io.config import as_problem
 
     problem = as_problem(problem)
@@ -175,8 +214,42 @@ def solve(problem: Any, omega: float, *, samples: int | None = None, stability: 
     if samples is not None and (int(samples) != samples or samples < 8):
         raise ConfigError(f"{n.get('samples', 'samples')}: must be an integer >= 8 (got "
                           f"{samples!r})")
-    basis = problem.basis()
+    solver = solver or problem.solver.solver
+    if solver not in SOLVERS:
+        raise ConfigError(f"{n.get('solver', 'solver')}: must be one of {', '.join(SOLVERS)} "
+                          f"(got {solver!r})")
     t0 = time.perf_counter()
+    if solver == "shooting":
+        sol, where = _shoot(problem, W, omega, n)
+    else:
+        sol, where = _harmonic_balance(problem, W, omega)
+    stab = None
+    if sol.converged and stability:
+        if solver == "shooting":
+            stab = sol.floquet
+        else:
+            from geardyn.stability.floquet import floquet
+
+            stab = floquet(sol)
+    result = SteadyState(problem, float(omega), W, sol, stab,
+                         int(samples or problem.samples), time.perf_counter() - t0)
+    if not sol.converged and raise_on_failure:
+        from geardyn.errors import ConvergenceError
+
+        what = "harmonic balance" if solver == "hb" else "shooting"
+        raise ConvergenceError(f"{what} did not converge ({sol.message})",
+                               residual=sol.residual, iterations=sol.iterations, where=where)
+    return result
+
+
+#: the periodic solvers of :func:`solve` and the frc study
+SOLVERS = ("hb", "shooting")
+
+
+def _harmonic_balance(problem: Any, W: float, omega: float):
+    from geardyn.continuation.start import solve_periodic
+
+    basis = problem.basis()
     where = f"omega={omega:.6g} (W={W:.6g}, {basis.n_harmonics} harmonics)"
     try:
         sol = solve_periodic(problem.system, W, basis, problem.hb_options(),
@@ -184,19 +257,32 @@ def solve(problem: Any, omega: float, *, samples: int | None = None, stability: 
     except ArithmeticError as exc:  # overflow etc. inside the numerics: a numerical failure
         raise NumericalError(f"harmonic balance failed at {where}: {type(exc).__name__}: "
                              f"{exc}") from exc
-    stab = None
-    if sol.converged and stability:
-        from geardyn.stability.floquet import floquet
-
-        stab = floquet(sol)
-    result = SteadyState(problem, float(omega), W, sol, stab,
-                         int(samples or problem.samples), time.perf_counter() - t0)
-    if not sol.converged and raise_on_failure:
-        from geardyn.errors import ConvergenceError
-
-        raise ConvergenceError(f"harmonic balance did not converge ({sol.message})",
-                               residual=sol.residual, iterations=sol.iterations, where=where)
-    return result
+    return sol, where
 
 
-__all__ = ["MAX_FREQUENCY", "SteadyState", "check_frequency", "solve"]
+def shooting_options(problem: Any) -> Any:
+    """:class:`~geardyn.shooting.ShootingOptions` from the problem's ``[solver]`` settings
+    (its tolerance and Newton iterations)."""
+    from geardyn.shooting import ShootingOptions
+
+    s = problem.solver
+    return ShootingOptions(tol=s.tol, max_iterations=s.max_iterations)
+
+
+def _shoot(problem: Any, W: float, omega: float, names: dict[str, str]):
+    from geardyn.integrate.exact import require_time_invariant
+    from geardyn.shooting import shoot
+
+    require_time_invariant(problem.system, f"{names.get('solver', 'solver')} shooting",
+                           f"{names.get('solver', 'solver')} hb")
+    where = f"omega={omega:.6g} (W={W:.6g}, shooting)"
+    try:
+        orbit = shoot(problem.system, W, periods=problem.solver.subharmonic,
+                      options=shooting_options(problem), raise_on_failure=False)
+    except ArithmeticError as exc:
+        raise NumericalError(f"shooting failed at {where}: {type(exc).__name__}: {exc}") from exc
+    return orbit, where
+
+
+__all__ = ["MAX_FREQUENCY", "SOLVERS", "SteadyState", "check_frequency", "shooting_options",
+           "solve"]
