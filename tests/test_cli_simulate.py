@@ -10,6 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 
+import geardyn as g
 from geardyn.cli.main import main
 from geardyn.io.store import read_netcdf
 
@@ -225,3 +226,29 @@ def test_compare_bad_tolerance_is_exit_2(tmp_path, capsys):
     code, _, err = run(["compare", *GEAR, "--omega", "0.3", "--tol", "0", "--out",
                         tmp_path / "c"], capsys)
     assert code == 2 and "--tol" in err and not (tmp_path / "c").exists()
+
+
+def test_simulate_exact_records_the_newmark_grid_exactly(tmp_path, capsys):
+    """--method exact writes the files of the other methods on the same default grid; its
+    samples are the exact flow (against the reference integrator at tight tolerance) and
+    Newmark differs from them by its step error."""
+    from geardyn.integrate import ReferenceOptions, simulate
+
+    out_e, out_n = tmp_path / "e", tmp_path / "n"
+    base = ["simulate", *GEAR, "--omega", "0.3", "--periods", "3", "--transient", "2"]
+    code, _, err = run([*base, "--method", "exact", "--out", out_e], capsys)
+    assert code == 0, err
+    assert run([*base, "--out", out_n], capsys)[0] == 0
+    he, ce = read_csv(out_e / "timeseries.csv")
+    hn, cn = read_csv(out_n / "timeseries.csv")
+    assert he == hn == GEAR_COLUMNS and np.array_equal(ce["tau"], cn["tau"])
+    gs = g.GearPair(f0=0.0).to_system()
+    W = gs.base_frequency(0.3)
+    ds = read_netcdf(out_e / "timeseries.nc")
+    nsp, stride = int(ds.attrs["steps_per_period"]), int(ds.attrs["record_every"])
+    ref = simulate(gs.system, W, 3, method="reference", transient_periods=2,
+                   steps_per_period=nsp, record_every=stride,
+                   options=ReferenceOptions(rtol=1e-12, atol=1e-13))
+    ptp = np.ptp(ref.x[0])
+    assert np.max(np.abs(ce["x1"] - ref.x[0])) < 1e-8 * ptp
+    assert 1e-8 * ptp < np.max(np.abs(cn["x1"] - ref.x[0])) < 1e-3 * ptp

@@ -35,7 +35,7 @@ timeseries.nc (status 'failed', with the error)."""
 
 EPILOG = common.parameter_help()
 
-METHODS = ("newmark", "reference")
+METHODS = ("newmark", "reference", "exact")
 
 
 def float_list(text: str) -> tuple[float, ...]:
@@ -96,11 +96,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--method", choices=METHODS, default="newmark",
                    help="newmark: compiled average-acceleration Newmark (default); reference: "
                    "solve_ivp (DOP853, rtol 1e-11) restarted at every contact change (slow, "
-                   "accurate)")
+                   "accurate); exact: event-driven matrix exponentials of each contact state, "
+                   "exact at every sample (time-invariant element stiffness)")
     g.add_argument("--steps-per-period", metavar="N", type=steps_int,
                    help="Newmark steps per base period (count >= 2; default 800 per period of "
                    "the fastest time scale: ceil(800 max(1, H, w_max/W))); for the reference "
-                   "method the grid of recorded instants")
+                   "and exact methods the grid the recorded instants are taken from")
     g.add_argument("--transient", metavar="P0", type=nonneg_int, default=0,
                    help="base periods integrated and discarded before recording (count, "
                    "default 0)")
@@ -121,7 +122,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 #: the option names of the study's inputs, for its error messages
 OPTION_NAMES = {"omega": "--omega", "periods": "--periods", "x0": "--x0", "v0": "--v0",
-                "record_every": "--record-every", "steps_per_period": "--steps-per-period"}
+                "record_every": "--record-every", "steps_per_period": "--steps-per-period",
+                "method": "--method"}
 
 
 def run(args: argparse.Namespace) -> int:

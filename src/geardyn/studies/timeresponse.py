@@ -26,9 +26,10 @@ from geardyn.status import Outcome, Status
 MAX_RECORDED = 1_000_000
 #: most integration steps one run may take (Newmark: ~25 min at 70 M steps/s)
 MAX_STEPS = 10**11
-METHODS = ("newmark", "reference")
+METHODS = ("newmark", "reference", "exact")
 NAMES = {"omega": "omega", "periods": "periods", "x0": "x0", "v0": "v0",
-         "record_every": "record_every", "steps_per_period": "steps_per_period"}
+         "record_every": "record_every", "steps_per_period": "steps_per_period",
+         "method": "method"}
 
 
 @dataclass
@@ -117,8 +118,9 @@ class Simulation(Outcome):
             return out
         out["elements"] = self.regimes()
         out["statistics"] = {"wall_time_s": r.wall_time, "work": r.steps,
-                             "work_unit": "time steps" if r.method == "newmark"
-                             else "right-hand-side evaluations",
+                             "work_unit": {"newmark": "time steps",
+                                           "exact": "grid steps"}.get(
+                                 r.method, "right-hand-side evaluations"),
                              "last_poincare_distance": self.settling(), **r.stats}
         out["figure"] = {"title": self.title()}
         return out
@@ -205,6 +207,11 @@ def settings_of(problem: Any, omega: float, periods: int, *, method: str = "newm
     W = check_frequency(problem, float(omega), n["omega"])
     if method not in METHODS:
         raise ConfigError(f"method: must be one of {', '.join(METHODS)} (got {method!r})")
+    if method == "exact":
+        from geardyn.integrate.exact import require_time_invariant
+
+        require_time_invariant(system, f"{n.get('method', 'method')} exact",
+                               f"{n.get('method', 'method')} newmark")
     for name, value in (("x0", x0), ("v0", v0)):
         if value is not None and len(value) != system.n_dof:
             raise ConfigError(f"{n[name]}: must have {system.n_dof} numbers, one per DOF "
@@ -241,8 +248,10 @@ def simulation(problem: Any, omega: float, periods: int, *, method: str = "newma
     of a gear pair, ``W`` of a generic system) from ``x0, v0`` (default: the static
     equilibrium at rest) and record the last ``periods``.
 
-    ``method``: ``newmark`` (compiled, default) or ``reference`` (``solve_ivp`` restarted at
-    every contact change). ``steps_per_period``: Newmark steps per base period (default
+    ``method``: ``newmark`` (compiled, default), ``reference`` (``solve_ivp`` restarted at
+    every contact change) or ``exact`` (event-driven matrix exponentials: exact at every
+    sample, time-invariant element stiffness). ``steps_per_period``: Newmark steps per base
+    period (default
     :func:`geardyn.integrate.default_steps_per_period`; the recording grid of the other
     methods). ``record_every``: keep every k-th step (default: about 200 samples per period
     of the fastest time scale; ``1`` keeps every step). ``progress(done, total)`` after
