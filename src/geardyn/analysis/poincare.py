@@ -38,6 +38,7 @@ Every class is the same as at 3200 and the differences are 30 to 1000 times belo
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -234,5 +235,113 @@ def record_attractor(
     )
 
 
+def record_attractor_exact(
+    system: System,
+    omega: float,
+    x0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    settings: RecordSettings | None = None,
+    *,
+    options=None,
+) -> AttractorRecord:
+    """:func:`record_attractor` with the exact event-driven integrator
+    (:class:`geardyn.integrate.exact.ExactPropagator`; time-invariant element stiffness).
+
+    The transient is one compiled run of the exact flow; the window (after the
+    ``lyapunov_warmup`` periods of the tangent) another, with the tangent of the exact flow
+    (the homogeneous block of the same exponentials: no saltation) renormalised once per base
+    period for the largest Lyapunov exponent, and the state recorded at every point of the
+    integrator's grid (a multiple of the waveform samples). The deflection extremes are taken
+    on that grid and made consistent with the contact states the exact flow visited (every
+    contact change is located exactly), so the impact regime is exact. ``steps`` counts grid
+    steps; ``settings.steps_per_period`` does not apply (the grid follows the flow's fastest
+    time scale).
+    """
+    from geardyn.integrate.exact import ExactPropagator
+
+    settings = settings or RecordSettings()
+    require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
+    n = system.n_dof
+    x = static_equilibrium(system, omega) if x0 is None else np.array(x0, dtype=float)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    require(x.shape == (n,) and bool(np.all(np.isfinite(x))), "x0", f"{n} finite numbers", x0)
+    require(v.shape == (n,) and bool(np.all(np.isfinite(v))), "v0", f"{n} finite numbers", v0)
+    m = settings.samples_per_period or default_samples(system)
+    t0 = time.perf_counter()
+    prop = ExactPropagator(system, omega, options, align=m)
+    nsp = prop.steps_per_period
+    warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
+    plain = settings.transient - warm
+    z = np.concatenate([x, v])
+    steps = 0
+    if plain > 0:
+        t = prop.trajectory(z, plain, monodromy=False, events=False)
+        z, steps = t.z_end, t.stats["grid_steps"]
+    R = settings.record
+    total = warm + R
+    n2 = 2 * n
+    d = np.ones(n2) / np.sqrt(n2)
+    r = prop._run(z, 0.0, total * nsp, tangent=d[:, None] if settings.lyapunov else None,
+                  lyap=settings.lyapunov, rec=(warm * nsp, 1, R * nsp + 1), n_poi=total + 1,
+                  store_events=True)
+    knots, states = r["rec_z"], r["rec_s"]  # the window on the grid, its contact states
+    qvec = sample_coordinate(system)
+    stride = nsp // m
+    xs = knots[:n, : R * nsp : stride]
+    q, dq = qvec @ xs, qvec @ knots[n:, : R * nsp : stride]
+    window = r["events"].tau >= warm * prop.period  # contact changes inside the window
+    u_min, u_max = _exact_deflection_extremes(system, prop, knots, states, warm * nsp,
+                                              r["events"].element[window],
+                                              r["events"].state[window])
+    lyap = float("nan")
+    log_growth = np.zeros(0)
+    if settings.lyapunov:
+        log_growth = r["log_growth"][warm:]
+        lyap = float(np.sum(log_growth) / (log_growth.size * prop.period))
+    stats = dict(r["stats"])
+    stats["qvec"] = qvec.tolist()
+    stats["integrator"] = "exact"
+    poi = r["poi_z"][:, warm:]
+    return AttractorRecord(
+        W=float(omega), period=prop.period, x_poincare=poi[:n].copy(), v_poincare=poi[n:].copy(),
+        q=q, dq=dq, u_min=u_min, u_max=u_max,
+        half_gaps=np.array([e.half_gap for e in system.backlash], dtype=float),
+        lyapunov=lyap, log_growth=log_growth, samples_per_period=m, steps_per_period=nsp,
+        steps=steps + int(stats["grid_steps"]), wall_time=time.perf_counter() - t0,
+        stats=stats,
+    )
+
+
+def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: np.ndarray,
+                               k0: int, ev_element: np.ndarray, ev_state: np.ndarray
+                               ) -> tuple[np.ndarray, np.ndarray]:
+    """Extremes of every element's ``u = w . x - E`` on the window's grid points, moved just
+    across a flank (``+-b``) where the exact flow visited that contact state between grid
+    points (a short contact the grid misses) or the gap: the regime
+    (:func:`geardyn.harmonic.solution.classify_impact`) is then the exact one."""
+    n = system.n_dof
+    k = k0 + np.arange(knots.shape[1])
+    tau = (k // prop.steps_per_period) * prop.period + (k % prop.steps_per_period) * prop.h
+    E = prop.excitation.offset(tau)
+    lo, hi = [], []
+    for e, el in enumerate(system.backlash):
+        u = el.coordinate @ knots[:n] - E[e]
+        a, b_ = float(u.min()), float(u.max())
+        b = el.half_gap
+        seen = set(np.unique(states[e]).tolist()) | set(ev_state[ev_element == e].tolist())
+        if 1 in seen and b_ <= b:
+            b_ = float(np.nextafter(b, np.inf))
+        if -1 in seen and a >= -b:
+            a = float(np.nextafter(-b, -np.inf))
+        if 0 in seen and a > b:
+            a = b
+        if 0 in seen and b_ < -b:
+            b_ = -b
+        lo.append(a)
+        hi.append(b_)
+    return np.array(lo), np.array(hi)
+
+
 __all__ = ["RECORD_STEPS_PER_FASTEST_PERIOD", "AttractorRecord", "RecordSettings",
-           "default_record_steps", "default_samples", "record_attractor", "steps_and_samples"]
+           "default_record_steps", "default_samples", "record_attractor",
+           "record_attractor_exact", "steps_and_samples"]

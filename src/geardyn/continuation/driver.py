@@ -17,7 +17,7 @@ import numpy as np
 
 from geardyn.continuation import events
 from geardyn.continuation.types import BranchPoint, ContinuationOptions, SpecialPoint
-from geardyn.errors import ConvergenceError
+from geardyn.errors import ConvergenceError, GeardynError
 from geardyn.harmonic import kernels
 from geardyn.harmonic.solution import PeriodicSolution
 from geardyn.status import Status
@@ -164,19 +164,29 @@ class Continuation:
             t = -t
         return t
 
-    def correct(self, y_pred: np.ndarray, t: np.ndarray, fixed_lam: bool = False
-                ) -> tuple[np.ndarray, int, bool, tuple]:
+    def correct(self, y_pred: np.ndarray, t: np.ndarray, fixed_lam: bool = False,
+                strict: bool = False) -> tuple[np.ndarray, int, bool, tuple]:
         """Newton on ``[R(A, lam); <t, y - y_pred>] = 0`` (or ``lam`` fixed).
 
         Returns ``y``, the iterations, success and ``(R, dR/dA, dR/dlam)`` at ``y``;
-        ``last_residual`` keeps the relative residual of that last evaluation.
+        ``last_residual`` keeps the relative residual of that last evaluation. A trial the
+        problem cannot evaluate (outside its domain) is a failure, unless ``strict`` (the
+        start point: its error is the user's to see) or it is the very first evaluation.
         """
         y = y_pred.copy()
         tol = self.options.tol
         last = None
         row = self.wA * t[:-1]
         for it in range(self.options.max_corrector + 1):
-            R, JA, Jl = self._linearize(y[:-1], y[-1])
+            try:
+                R, JA, Jl = self._linearize(y[:-1], y[-1])
+            except _TRIAL_FAILURES:
+                if strict and it == 0:
+                    raise
+                # a diverging trial left the problem's domain (a shooting problem at W <= 0,
+                # a blow-up of the flow): a failed corrector, the step is retried shorter
+                self.last_residual = float("inf")
+                return y, it, False, (None, None, None)
             scale = self.problem.scale(y[:-1], y[-1])
             norm = float(np.max(np.abs(R)) / scale)
             self.last_residual = norm
@@ -217,6 +227,12 @@ class Continuation:
         y, it, ok, (R, JA, Jl) = self.correct(y_pred, p.tangent)
         if not ok:
             return None, it
+        d = y - y_pred
+        if self._dot(d, d) > (MAX_CORRECTION * ds) ** 2:
+            # the corrector ran off to another strand of the curve that crosses the
+            # predictor's hyperplane (on a smooth curve that turns by at most max_angle in a
+            # step it moves about max_angle / 2 * ds): refused, the step is retried shorter
+            return None, it
         res = self.last_residual
         t = self._tangent(JA, Jl, p.tangent)
         return self._make_point(y, t, it, ds, res), it
@@ -224,12 +240,12 @@ class Continuation:
     def start(self) -> BranchPoint:
         """Solve at fixed ``lam0`` from ``A0`` and build the initial tangent."""
         y = np.concatenate([self.A0, [self.lam0]])
-        y, it, ok, (R, JA, Jl) = self.correct(y, np.zeros_like(y), fixed_lam=True)
+        y, it, ok, (R, JA, Jl) = self.correct(y, np.zeros_like(y), fixed_lam=True,
+                                              strict=True)
         if not ok:
             raise ConvergenceError(
                 "continuation could not converge at its start point",
-                residual=float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1])),
-                iterations=it, where=f"lam={self.lam0:.6g}")
+                residual=self.last_residual, iterations=it, where=f"lam={self.lam0:.6g}")
         res = self.last_residual
         guess = np.zeros_like(y)
         guess[-1] = float(self.options.direction)
@@ -261,7 +277,8 @@ class Continuation:
                 self.status = Status.MAX_POINTS
                 return
             q, it = self.step_from(p, ds)
-            if q is not None and self._dot(q.tangent, p.tangent) < np.cos(opt.max_angle):
+            if q is not None and (self._dot(q.tangent, p.tangent) < np.cos(opt.max_angle)
+                                  or not self._forward(p, q)):
                 q = None  # curve bends too much within one step: refine
             if q is None:
                 ds *= 0.5
@@ -296,6 +313,14 @@ class Continuation:
             yield q
             p = q
 
+    def _forward(self, p: BranchPoint, q: BranchPoint) -> bool:
+        """Whether the step ``p -> q`` runs forward along both tangents. The new tangent is
+        oriented by ``<t_p, t_q> > 0``; where a step jumps a fold much sharper than itself
+        (the curve turns by nearly 180 degrees within it) that rule flips the orientation and
+        the branch would run back on itself: the secant then points against ``t_q``."""
+        sec = np.concatenate([q.A - p.A, [q.lam - p.lam]])
+        return self._dot(sec, p.tangent) > 0 and self._dot(sec, q.tangent) > 0
+
     def _point_on_bound(self, p: BranchPoint, q: BranchPoint, bound: float
                         ) -> BranchPoint | None:
         """The branch point with ``lam == bound``, by a fixed-``lam`` corrector."""
@@ -314,6 +339,13 @@ class Continuation:
         for _ in self:
             pass
         return self.points
+
+
+#: largest corrector displacement from the predictor, in step lengths
+MAX_CORRECTION = 0.5
+
+#: what a problem's evaluation may raise at a corrector trial that went astray
+_TRIAL_FAILURES = (GeardynError, ArithmeticError, np.linalg.LinAlgError)
 
 
 def status_of(stop_reason: str) -> Status:

@@ -481,6 +481,18 @@ class ExactPropagator:
             th = 0.0
         return p * nsp + j, th
 
+    def _grid_many(self, taus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_grid` of many instants at once (the same arithmetic, vectorised)."""
+        T, h, nsp = self.period, self.h, self.steps_per_period
+        p = np.floor(taus / T)
+        r = taus - p * T
+        j = np.floor(r / h)
+        th = r - j * h
+        up = th >= h * (1.0 - 1e-13)
+        j = np.where(up, j + 1, j)
+        th = np.where(up | (th <= 1e-13 * h), 0.0, th)
+        return (p * nsp + j).astype(np.int64), th
+
     def grid_time(self, k: int) -> float:
         nsp = self.steps_per_period
         return (k // nsp) * self.period + (k % nsp) * self.h
@@ -561,9 +573,7 @@ class ExactPropagator:
         require(bool(np.all(np.isfinite(taus))) and (taus.size == 0 or taus.min() >= tau0),
                 "taus", f"finite and >= tau0 = {tau0}", taus.min() if taus.size else taus)
         order = np.argsort(taus, kind="stable")
-        grid = [self._grid(float(t)) for t in taus[order]]
-        sk = np.array([g[0] for g in grid], dtype=np.int64)
-        sth = np.array([g[1] for g in grid], dtype=float)
+        sk, sth = self._grid_many(taus[order])
         k0, th0 = self._grid(tau0)
         k_last = int(sk.max()) if sk.size else k0
         n_steps = k_last - k0 + (1 if sth.size and sth[-1] > 0 else 0)
