@@ -277,6 +277,8 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
             assert args.compare_linear == bool(c.get("compare_linear"))
             fam = c.get("family")
             assert args.family == ((fam[0], list(fam[1])) if fam else None)
+            assert args.max_step == c.get("max_step")
+            assert (args.solver or "hb") == c.get("solver", "hb")
         else:
             assert (args.param, args.start, args.stop, args.steps) == (
                 c["param"], c["start"], c["stop"], c["steps"])

@@ -415,3 +415,20 @@ def test_gear_pair_folds_and_period_doubling_agree_with_converging_harmonic_bala
         got = points(frequency_response(s, a, b, n))
         err[n] = max(abs(u - v) for k in ref for u, v in zip(ref[k], got[k], strict=True))
     assert err[40] < err[10] / 10 and err[40] < 1e-5 * b
+
+
+def test_harmonic_balance_converges_to_the_exact_orbit_as_n_to_the_minus_3():
+    """The orbit is C^2 with jumps in x''' at the contact changes (the dead zone is continuous
+    with a kink): HB's waveform error against the exact orbit falls algebraically, as N^-3."""
+    gs = g.preset("paper").to_system()
+    W = gs.base_frequency(0.3)
+    orbit = g.shoot(gs.system, W, options=g.ShootingOptions(tol=1e-13))
+    tau = np.linspace(0.0, orbit.period, 2001)
+    ref = orbit.displacement(tau)
+    errs = []
+    for N in (20, 40, 80):
+        sol = g.solve_periodic(gs.system, W, N, initial=orbit)
+        errs.append(float(np.max(np.abs(sol.displacement(tau) - ref)) / np.ptp(ref)))
+    rates = -np.diff(np.log(errs)) / np.log(2.0)
+    assert errs[-1] < 1e-6
+    assert np.all((rates > 2.6) & (rates < 3.4)), (errs, rates)

@@ -14,7 +14,11 @@ ratio needs both at the same accuracy, each near its own limit:
   from the static equilibrium;
 * **Newmark**: the smallest step count on :data:`NM_LADDER` (times the default steps per
   period) meeting the target with a Poincare tolerance ``target / 100``; timed = one
-  :func:`~geardyn.integrate.steady_state` call from the static equilibrium at rest.
+  :func:`~geardyn.integrate.steady_state` call from the static equilibrium at rest;
+* **shooting** (a third column, where the exact method applies): one :func:`geardyn.shoot`
+  from the static equilibrium at :data:`SHOOTING_TARGET` (its Newton tolerance), the exact
+  orbit's error measured against the same reference (which bounds it from above: the
+  reference itself is accurate to about its rtol).
 
 Both are timed after a warm-up (compiled kernels), BLAS on one thread, median of repeats.
 ``benchmarks/bench_steady_state.py`` runs the same measurement over a damping ladder.
@@ -35,6 +39,9 @@ import numpy as np
 HB_LADDER: tuple[int, ...] = (15, 20, 30, 40, 50, 60, 80)
 NM_LADDER: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
 SEED_TIMING = {"ihbm_s": 13.51, "newmark_s": 78.84, "cycles": 300, "ratio": 78.84 / 13.51}
+#: the accuracy asked of shooting (only the exact method reaches it: Newmark would need
+#: millions of steps per period, HB thousands of harmonics)
+SHOOTING_TARGET = 1e-10
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,11 @@ class SteadyStateTiming:
     newmark_seconds: float
     newmark_repeats: int
     met_target: bool
+    shooting_seconds: float | None = None
+    shooting_error: float | None = None
+    shooting_target: float | None = None
+    shooting_iterations: int | None = None
+    shooting_events_per_period: float | None = None
 
     @property
     def ratio(self) -> float:
@@ -154,13 +166,30 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
         nm_s, nm_n, _ = median_time(
             lambda: steady_state(system, W, tol=target / 100, steps_per_period=nsp,
                                  max_periods=50_000, record_orbit=False), repeats, slow)
+        shot = _shooting(system, W, ref_tau, ref_x, repeats, slow)
     return SteadyStateTiming(
         target=target, W=W, mesh_harmonic=mesh_harmonic, reference_periods=ref.periods,
         hb_harmonics=N, hb_error=hb_err, hb_iterations=sol.iterations, hb_seconds=hb_s,
         hb_repeats=hb_n, newmark_steps_per_period=nsp, newmark_error=nm_err,
         newmark_periods=nm_periods, newmark_seconds=nm_s, newmark_repeats=nm_n,
-        met_target=bool(hb_err <= target and nm_err <= target))
+        met_target=bool(hb_err <= target and nm_err <= target), **shot)
 
 
-__all__ = ["HB_LADDER", "NM_LADDER", "SEED_TIMING", "SteadyStateTiming", "median_time",
-           "rel_err", "steady_state_timing"]
+def _shooting(system: Any, W: float, ref_tau: np.ndarray, ref_x: np.ndarray, repeats: int,
+              slow: float) -> dict[str, Any]:
+    """The shooting column: time and error of one exact orbit from the static state."""
+    from geardyn.integrate.exact import applies
+    from geardyn.shooting import ShootingOptions, shoot
+
+    if not applies(system):
+        return {}
+    opts = ShootingOptions(tol=SHOOTING_TARGET / 10)
+    shoot(system, W, options=opts)  # compile / load the kernels before timing
+    t, n, orbit = median_time(lambda: shoot(system, W, options=opts), repeats, slow)
+    return {"shooting_seconds": t, "shooting_error": rel_err(orbit.displacement(ref_tau), ref_x),
+            "shooting_target": SHOOTING_TARGET, "shooting_iterations": orbit.iterations,
+            "shooting_events_per_period": float(orbit.meta.get("events_per_period", 0.0))}
+
+
+__all__ = ["HB_LADDER", "NM_LADDER", "SEED_TIMING", "SHOOTING_TARGET", "SteadyStateTiming",
+           "median_time", "rel_err", "steady_state_timing"]

@@ -68,8 +68,15 @@ class PaperSettings:
 
     @property
     def f0_range(self) -> tuple[float, float]:
-        """Fig. 7(b): the primary resonance and its jumps."""
-        return (0.2, 0.4) if self.quick else (0.15, 0.45)
+        """Fig. 7(b): the primary resonance, its jumps and the superharmonic wiggles below it
+        (with torque fluctuation the curves take ~2000 points over 0.2..0.42)."""
+        return (0.26, 0.38) if self.quick else (0.2, 0.42)
+
+    @property
+    def f0_max_step(self) -> float:
+        """Largest arclength step of the Fig. 7(b) shooting curves (state and W share the
+        arclength; the default range/60 crawls through the wiggles)."""
+        return 0.05
 
     @property
     def timing_target(self) -> float:
@@ -154,10 +161,22 @@ def stages(settings: PaperSettings) -> list[Stage]:
         values = ",".join(f"{v:g}" for v in FAMILIES[name])
         if name == "f0":
             lo, hi = settings.f0_range
+            span = ("--from", f"{lo:g}", "--to", f"{hi:g}", "--max-points", "4000",
+                    "--max-step", f"{settings.f0_max_step:g}")
             out.append(Stage(
                 "fig7b_f0", "Fig. 7(b)", f"Amplitude-frequency curves for f0 = "
-                f"{values.replace(',', ', ')} by up- and down-sweeps of time integration "
-                f"(preset paper, omega {lo:g} to {hi:g})", (), "sweep.png", "sweep",
+                f"{values.replace(',', ', ')} by shooting continuation of the exact orbits "
+                f"(preset paper, omega {lo:g} to {hi:g}; every fold, unstable branch and "
+                "superharmonic wiggle)",
+                ("frc", "--preset", "paper", "--family", f"f0={values}", *span, "--solver",
+                 "shooting"), "frc.png", "frc", {"param": name},
+                {"preset": "paper", "family": (name, FAMILIES[name]), "start": lo,
+                 "stop": hi, "max_points": 4000, "max_step": settings.f0_max_step,
+                 "solver": "shooting"}))
+            out.append(Stage(
+                "fig7b_sweep", "Fig. 7(b) (cross-check)", f"Up- and down-sweeps of Newmark "
+                f"time integration for f0 = {values.replace(',', ', ')} (preset paper, omega "
+                f"{lo:g} to {hi:g}): the jumps a slow sweep shows", (), "sweep.png", "sweep",
                 {"param": name}))
             continue
         out.append(Stage(

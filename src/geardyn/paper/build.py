@@ -64,13 +64,14 @@ def choices(settings: PaperSettings) -> Table:
          "torque fluctuation (the base is then the rotation, the mesh its 20th harmonic)",
          "15 mesh harmonics put the HB waveform within 5e-5 of the peak-to-peak of Newmark "
          "(Fig. 3 rows); the timing rows use as many as equal accuracy needs"),
-        ("Fig. 7(b) method", f"up- and down-sweeps of time integration (Newmark, state "
-         f"carried over), {settings.sweep_points} frequencies, "
-         f"{settings.sweep_periods[0]} base periods each",
-         "with f0 > 0 the HB continuation needs >= 100 harmonics of the rotation and crawls "
-         "through the superharmonic wiggles (about 50 ms a point, thousands of points); "
-         "the sweeps show the jumps, the hysteresis and the impacts the seed describes in "
-         "seconds, but not the unstable branches"),
+        ("Fig. 7(b) method", "shooting continuation of the exact periodic orbits (frc "
+         "--solver shooting), from both ends of the range where a curve turns back; up- and "
+         f"down-sweeps of Newmark ({settings.sweep_points} frequencies, "
+         f"{settings.sweep_periods[0]} base periods each) as a cross-check",
+         "with f0 > 0 the base is the rotation and the mesh its 20th harmonic: HB needs "
+         ">= 100 harmonics and crawls through the superharmonic wiggles, while every "
+         "shooting point is an exact orbit with its exact multipliers, so the curves show "
+         "the folds and the unstable branches; the sweeps show what a slow sweep sees"),
         ("values per curve", f"c0 = {fam['c0']}; e0 = {fam['e0']}; f0 = {fam['f0']}",
          "three values as the seed, spanning its bifurcation ranges"),
         ("bifurcation operating point", f"omega = {BIF_OMEGA:g}, f0 = {BIF_F0:g} for the c0 "
@@ -143,6 +144,8 @@ def evaluate(root: Path) -> list[C.Claim]:
         elif (d / "frc.csv").is_file():
             guarded(lambda d=d, name=name: C.family_claims(
                 f"Fig. {number[name]}(b)", name, C.frc_curves(d, name)))
+    if (root / "fig7b_sweep" / "sweep.csv").is_file() and (root / "fig7b_f0" / "frc.csv").is_file():
+        guarded(C.sweep_fold_claim, "Fig. 7(b)", root / "fig7b_sweep", root / "fig7b_f0")
     return rows
 
 

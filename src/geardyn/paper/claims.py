@@ -404,6 +404,35 @@ def sweep_jump_claim(figure: str, bif_dir: Path, frc_dir: Path) -> Claim:
                  "that holds the predicted fold")
 
 
+def sweep_fold_claim(figure: str, sweep_dir: Path, frc_dir: Path, name: str = "f0"
+                     ) -> Claim:
+    """Time-integration sweeps against the continued curves: for every family value, the
+    up-sweep's drop (its largest amplitude step) lies at or next to an up-sweep jump of the
+    continued curve (a fold that is a local maximum of omega), within one sweep grid cell."""
+    sweeps = {float(c.label): c for c in sweep_curves(sweep_dir)}
+    curves = {float(c.label): c for c in frc_curves(frc_dir, name)}
+    parts, ok = [], bool(sweeps) and set(sweeps) == set(curves)
+    for v in sorted(sweeps):
+        sw, cu = sweeps[v], curves.get(v)
+        step = (sw.omega[-1] - sw.omega[0]) / max(len(sw.omega) - 1, 1)
+        drops = [sw.up[i] - sw.up[i + 1] for i in range(len(sw.up) - 1)]
+        i = max(range(len(drops)), key=drops.__getitem__)
+        lo, hi = sw.omega[i], sw.omega[i + 1]
+        jump = cu.jumps.get("up_sweep_jump") if cu is not None else None
+        folds = cu.folds if cu is not None else []
+        near = [f for f in folds if lo - step - 1e-9 <= f <= hi + step + 1e-9]
+        hit = bool(near)
+        ok &= hit
+        parts.append(f"{name} = {v:g}: sweep drops between omega {lo:.4f} and {hi:.4f}; "
+                     f"continued folds there: "
+                     f"{', '.join(f'{f:.4f}' for f in near) if near else 'none'}"
+                     + (f" (up-sweep jump of the curve {jump:.4f})" if jump else ""))
+    return Claim(figure, "the jumps of a frequency sweep are where the continued curves "
+                 "fold", "; ".join(parts) or "no sweeps", REPRODUCED if ok else NOT,
+                 "reproduced when, for every value, the up-sweep's largest drop lies within "
+                 "one sweep grid cell of a fold of the continued curve")
+
+
 def waveform_claim(figure: str, directory: Path, label: str) -> Claim:
     rec = json.loads((directory / "compare.json").read_text())
     diff = rec["max_relative_difference"]["overall"]
@@ -430,7 +459,11 @@ def timing_claims(directory: Path) -> list[Claim]:
                  f"{t['newmark_steps_per_period']} steps/period, {t['newmark_periods']} "
                  f"periods ({t['newmark_periods'] * t['mesh_harmonic']} mesh cycles) "
                  f"{t['newmark_seconds'] * 1e3:.3g} ms: ratio Newmark/IHBM "
-                 f"{t['ratio_newmark_over_hb']:.3g} (seed {SEED_TIMING['ratio']:.2f})")
+                 f"{t['ratio_newmark_over_hb']:.3g} (seed {SEED_TIMING['ratio']:.2f})"
+                 + (f"; shooting (exact orbit) from the static state to "
+                    f"{t['shooting_target']:g}: {t['shooting_seconds'] * 1e3:.3g} ms, error "
+                    f"{t['shooting_error']:.1e} against the reference"
+                    if t.get("shooting_seconds") is not None else ""))
         r = t["ratio_newmark_over_hb"]
         verdict = (REPRODUCED if t["met_target"] and 0.5 * SEED_TIMING["ratio"] <= r
                    <= 2 * SEED_TIMING["ratio"] else QUALITATIVE if t["met_target"] and r > 1
@@ -444,4 +477,4 @@ def timing_claims(directory: Path) -> list[Claim]:
 
 __all__ = ["Claim", "Curve", "SweepCurve", "backlash_claims", "family_claims", "frc_curves",
            "motion_table", "regime_claim", "regime_fractions", "sweep_curves",
-           "sweep_jump_claim", "timing_claims", "waveform_claim"]
+           "sweep_fold_claim", "sweep_jump_claim", "timing_claims", "waveform_claim"]

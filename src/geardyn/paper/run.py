@@ -67,7 +67,8 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
 def _problem(call: dict[str, Any]) -> Any:
     from geardyn.io.config import as_problem
 
-    return as_problem(call["preset"], sets=dict(call.get("sets") or {}))
+    return as_problem(call["preset"], sets=dict(call.get("sets") or {}),
+                      solver=call.get("solver"))
 
 
 def _output(sub: Path, command: str, argv: list[str], identity: dict, force: bool) -> Any:
@@ -116,11 +117,13 @@ def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
     fam = c.get("family")
     options = FRCOptions(c["start"], c["stop"], family=(fam[0], tuple(fam[1])) if fam else None,
                          compare_linear=bool(c.get("compare_linear")),
-                         max_points=int(c["max_points"]))
+                         max_points=int(c["max_points"]), max_step=c.get("max_step"),
+                         solver=c.get("solver", "hb"))
     out = _output(sub, "frc", argv, study_identity(problem, options), force)
     with out.guard():
         result = frc(problem, c["start"], c["stop"], family=options.family,
                      compare_linear=options.compare_linear, max_points=options.max_points,
+                     max_step=options.max_step, solver=options.solver,
                      journal=out.file(JOURNAL))
         if result.status.value == "interrupted":
             result.write(out)
@@ -211,10 +214,11 @@ def timing_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[st
         out.write_json("timing.json", data)
         cols = {k: [] for k in ("preset", "target", "hb_harmonics", "hb_error", "hb_seconds",
                                 "newmark_steps_per_period", "newmark_periods",
-                                "newmark_error", "newmark_seconds", "ratio_newmark_over_hb")}
+                                "newmark_error", "newmark_seconds", "ratio_newmark_over_hb",
+                                "shooting_target", "shooting_error", "shooting_seconds")}
         for r in records:
             for k in cols:
-                cols[k].append(r["preset"] if k == "preset" else r["timing"][k])
+                cols[k].append(r["preset"] if k == "preset" else r["timing"].get(k))
         out.write_csv("timing.csv", cols)
         out.write_netcdf("timing.nc", table_dataset(
             cols, nc_attrs({**data, "command_line": " ".join(argv)})))

@@ -18,9 +18,16 @@ def timing_figure(data: dict[str, Any]):
     labels = ["seed (its machine)"] + [c["label"] for c in data["cases"]]
     hb = [data["seed"]["ihbm_s"]] + [c["timing"]["hb_seconds"] for c in data["cases"]]
     nm = [data["seed"]["newmark_s"]] + [c["timing"]["newmark_seconds"] for c in data["cases"]]
+    sh = [None] + [c["timing"].get("shooting_seconds") for c in data["cases"]]
     x = range(len(labels))
-    ax.bar([i - 0.2 for i in x], hb, width=0.4, label="IHBM (one cold-start solve)")
-    ax.bar([i + 0.2 for i in x], nm, width=0.4, label="Newmark from rest to steady state")
+    ax.bar([i - 0.27 for i in x], hb, width=0.27, label="IHBM (one cold-start solve)")
+    ax.bar([i for i in x], nm, width=0.27, label="Newmark from rest to steady state")
+    if any(v is not None for v in sh):
+        target = next(c["timing"]["shooting_target"] for c in data["cases"]
+                      if c["timing"].get("shooting_target"))
+        ax.bar([i + 0.27 for i, v in zip(x, sh, strict=True) if v is not None],
+               [v for v in sh if v is not None], width=0.27,
+               label=f"shooting, exact orbit (error {target:g})")
     ax.set_yscale("log")
     ax.set_xticks(list(x), labels, fontsize="small")
     ax.set_ylabel("wall time [s]")

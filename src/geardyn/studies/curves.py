@@ -632,6 +632,16 @@ class _Study:
         except ArithmeticError as exc:
             raise NumericalError(f"continuation failed: {type(exc).__name__}: {exc}") from exc
         curve.branches.append((str(spec.index), 1, branch))
+        if branch.status.success and branch.points and branch.points[-1].lam == lam_from \
+                and len(branch.points) > 1:
+            # the branch turned at a fold and left the range where it began (a strand of
+            # the curve that does not cross it, e.g. a superharmonic loop): the rest of the
+            # curve is traced from the other end, as branch "<curve>r"
+            back_opt = default_options(lam_to, lam_from, tol=copt.tol, max_points=o.max_points,
+                                       **extra)
+            back = self._trace(curve, system, W, fixed, lam_to, lam_from, back_opt, ctx,
+                               branch_id=f"{spec.index}r")
+            curve.branches.append((f"{spec.index}r", 1, back))
         if o.period_doubling and o.param == "omega":
             curve.branches += self._period_doubled(branch, copt, ctx)
         for branch_id, period, br in curve.branches:
@@ -644,12 +654,13 @@ class _Study:
         curve.status = bad[0].status if bad else Status.SUCCESS
         curve.seconds = time.perf_counter() - t0
 
-    def _trace(self, curve, system, W, fixed, lam_from, lam_to, copt, ctx):
+    def _trace(self, curve, system, W, fixed, lam_from, lam_to, copt, ctx, branch_id=None):
         from geardyn.continuation.frc import frequency_response, parameter_response
         from geardyn.studies.parameters import variant
 
         o, spec = self.o, curve.spec
-        resume, on_state, finish = self._recorder(curve, str(spec.index), 1, ctx)
+        bid = str(spec.index) if branch_id is None else branch_id
+        resume, on_state, finish = self._recorder(curve, bid, 1, ctx)
         stab = o.stability
         if o.solver == "shooting":
             branch = self._trace_shooting(system, W, fixed, lam_from, lam_to, copt, spec,
