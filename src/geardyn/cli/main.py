@@ -60,6 +60,7 @@ COMMANDS: tuple[str, ...] = (
     "geardyn.cli.plot",
     "geardyn.cli.bifurcation",
     "geardyn.cli.basins",
+    "geardyn.cli.map",
     "geardyn.cli.paper",
 )
 

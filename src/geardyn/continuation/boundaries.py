@@ -60,7 +60,7 @@ from geardyn.status import Outcome, Status
 
 #: the boundary kinds (the ``kind`` column of ``curves.csv``)
 KINDS = ("fold", "period_doubling", "neimark_sacker", "grazing")
-#: relative finite-difference step in the parameter (central differences)
+#: relative finite-difference step in the parameter
 P_STEP = 1e-6
 
 
@@ -110,16 +110,12 @@ class Context:
     RW: np.ndarray
     Rp: np.ndarray
     RAp: np.ndarray  # d(dR/dA)/dp
-    h: float  # the parameter step of the differences (signed when one-sided)
+    h: float  # the (signed) parameter step of the differences
     family: Any
-    central: bool = True
 
-    def d_dp(self, f: Callable[[float], Any], f0: Any = None) -> Any:
-        """``df/dp`` by the scheme of ``R_p`` (central, or one-sided at an edge of the valid
-        values; ``f0 = f(p)`` when known)."""
-        if self.central:
-            return (f(self.p + self.h) - f(self.p - self.h)) / (2.0 * self.h)
-        return (f(self.p + self.h) - (f(self.p) if f0 is None else f0)) / self.h
+    def d_dp(self, f: Callable[[float], Any], f0: Any) -> Any:
+        """``df/dp`` by the scheme of ``R_p`` (``f0 = f(p)``)."""
+        return (f(self.p + self.h) - f0) / self.h
 
 
 class Condition:
@@ -253,11 +249,12 @@ class GrazingCondition(Condition):
     def evaluate(self, ctx: Context):
         fam = ctx.family
         g, gA = self._value(fam, ctx.A, ctx.W, ctx.p)
-        # u in the phase does not depend on W at fixed coefficients; a family whose does
-        # (shooting) gets its derivative from the same difference as p
-        hW = 1e-7 * max(1.0, abs(ctx.W))
-        gW = (self._value(fam, ctx.A, ctx.W + hW, ctx.p)[0]
-              - self._value(fam, ctx.A, ctx.W - hW, ctx.p)[0]) / (2 * hW)
+        if hasattr(fam, "extreme_dW"):  # HB: u is written in the phase, its W-derivative 0
+            gW = fam.extreme_dW(ctx.A, ctx.W, ctx.p, self.element, self.which)
+        else:  # a family whose orbit moves with W (shooting): a central difference
+            hW = 1e-7 * max(1.0, abs(ctx.W))
+            gW = (self._value(fam, ctx.A, ctx.W + hW, ctx.p)[0]
+                  - self._value(fam, ctx.A, ctx.W - hW, ctx.p)[0]) / (2 * hW)
         gp = ctx.d_dp(lambda q: self._value(fam, ctx.A, ctx.W, q)[0], g)
         return g, gA, gW, gp, {"g": g}
 
@@ -312,22 +309,22 @@ class BoundaryProblem:
         return np.asarray(Y[:-1], dtype=float), float(Y[-1]), float(lam) * self.p_scale
 
     def context(self, Y: np.ndarray, lam: float) -> Context:
+        """The residual at ``(A, W, p)`` with ``R_p`` and ``d(dR/dA)/dp`` by a forward
+        difference (backward at the upper edge of the parameter's valid values): one more
+        system per evaluation instead of two. Its O(h) error only slows Newton's
+        convergence from quadratic to linear at a rate ~h = 1e-6 per iteration; what the
+        corrector converges to, and every located point, are exact."""
         A, W, p = self.split(Y, lam)
         fam = self.family
         R, RA, RW = fam.evaluate(A, W, p)
         h = P_STEP * max(1.0, abs(p))
-        plus = _try(fam.evaluate, A, W, p + h)
-        minus = _try(fam.evaluate, A, W, p - h)
-        if plus is None and minus is None:
-            raise ConfigError(f"parameter: no valid value within {h:g} of {p:g}")
-        central = plus is not None and minus is not None
-        if central:
-            Rp = (plus[0] - minus[0]) / (2 * h)
-            RAp = (plus[1] - minus[1]) / (2 * h)
-        else:  # at the edge of the parameter's valid values: one-sided, towards them
-            other, h = (plus, h) if minus is None else (minus, -h)
-            Rp, RAp = (other[0] - R) / h, (other[1] - RA) / h
-        return Context(A, W, p, R, RA, RW, Rp, RAp, h, fam, central)
+        other = _try(fam.evaluate, A, W, p + h)
+        if other is None:
+            h = -h
+            other = _try(fam.evaluate, A, W, p + h)
+        if other is None:
+            raise ConfigError(f"parameter: no valid value within {abs(h):g} of {p:g}")
+        return Context(A, W, p, R, RA, RW, (other[0] - R) / h, (other[1] - RA) / h, h, fam)
 
     def initialize(self, Y: np.ndarray, lam: float) -> None:
         self.condition.initialize(self.context(Y, lam))

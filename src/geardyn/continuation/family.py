@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geardyn.continuation.problem import FrequencyProblem
-from geardyn.harmonic.basis import HarmonicBasis, evaluate, to_complex
+from geardyn.harmonic.basis import HarmonicBasis, to_complex
 from geardyn.harmonic.solution import PeriodicSolution
 from geardyn.model.system import System
 
@@ -44,28 +44,38 @@ class HBFamily:
     basis: HarmonicBasis
     method: str = "exact"
     aft_samples: int | None = None
+    #: systems by parameter value, shared with :meth:`doubled` (building one is the costly
+    #: part of an evaluation at a new ``p``)
+    systems: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
     _doubled: HBFamily | None = field(default=None, init=False, repr=False)
     _n_dof: int | None = field(default=None, init=False, repr=False)
 
     # -- problems ------------------------------------------------------------------------------
+    def system(self, p: float) -> System:
+        """``build(p)`` (cached)."""
+        key = float(p)
+        sysm = self.systems.get(key)
+        if sysm is None:
+            sysm = self.systems[key] = self.build(key)
+            if len(self.systems) > CACHE_SIZE:
+                self.systems.popitem(last=False)
+        if self._n_dof is None:
+            self._n_dof = sysm.n_dof
+        return sysm
+
     def problem(self, p: float) -> FrequencyProblem:
         """The one-parameter (frequency) problem at ``p`` (cached)."""
         key = float(p)
         prob = self._cache.get(key)
         if prob is None:
-            prob = FrequencyProblem(self.build(key), self.basis, self.method, self.aft_samples)
+            prob = FrequencyProblem(self.system(key), self.basis, self.method, self.aft_samples)
             self._cache[key] = prob
             if len(self._cache) > CACHE_SIZE:
                 self._cache.popitem(last=False)
-            if self._n_dof is None:
-                self._n_dof = prob.system.n_dof
         else:
             self._cache.move_to_end(key)
         return prob
-
-    def system(self, p: float) -> System:
-        return self.problem(p).system
 
     @property
     def n_dof(self) -> int:
@@ -88,7 +98,21 @@ class HBFamily:
     def jacobian_dW(self, A: np.ndarray, W: float, p: float) -> np.ndarray:
         """``d(dR/dA)/dW``: exactly the linear part's (the dead-zone forces are written in
         the phase, their Jacobian does not depend on ``W``)."""
-        return self.problem(p).hb.linear_matrix_domega(W)
+        sysm = self.system(p)
+        D, D2 = self._operators()
+        nu = self.basis.frequency(W)
+        return (np.kron(sysm.damping, D) + 2.0 * nu * np.kron(sysm.mass, D2)) \
+            / self.basis.subharmonic
+
+    def _operators(self) -> tuple[np.ndarray, np.ndarray]:
+        """The derivative matrix ``D`` of the basis and ``D^2`` (built once per family)."""
+        ops = self.__dict__.get("_ops")
+        if ops is None:
+            from geardyn.harmonic.residual import derivative_matrix
+
+            D = derivative_matrix(self.basis)
+            ops = self.__dict__["_ops"] = (D, D @ D)
+        return ops
 
     def scale(self, A: np.ndarray, W: float, p: float) -> float:
         return self.problem(p).scale(A, W)
@@ -106,12 +130,16 @@ class HBFamily:
         """The same family in the basis of ``W/2`` with twice the harmonics."""
         if self._doubled is None:
             b2 = HarmonicBasis(2 * self.basis.n_harmonics, 2 * self.basis.subharmonic)
-            self._doubled = HBFamily(self.build, b2, self.method, self.aft_samples)
+            self._doubled = HBFamily(self.build, b2, self.method, self.aft_samples,
+                                     self.systems)
         return self._doubled
 
     def _embedding(self) -> tuple[np.ndarray, np.ndarray]:
         """``(index, odd)``: ``A2[index] = A`` embeds a period-1 vector in the doubled basis
         (harmonic ``k`` becomes ``2k``); ``odd`` marks the odd harmonics of the doubled basis."""
+        cached = self.__dict__.get("_embed")
+        if cached is not None:
+            return cached
         n = self.n_dof
         size2 = 2 * (2 * self.basis.n_harmonics) + 1
         k = np.arange(self.basis.size)
@@ -119,7 +147,8 @@ class HBFamily:
         within = np.where(k == 0, 0, np.where(k % 2 == 1, 4 * order - 1, 4 * order))
         index = (np.arange(n)[:, None] * size2 + within[None, :]).ravel()
         orders2 = np.tile(self.doubled().basis.orders, n)
-        return index, (orders2 % 2) == 1
+        self.__dict__["_embed"] = (index, (orders2 % 2) == 1)
+        return self.__dict__["_embed"]
 
     def embed(self, A: np.ndarray) -> np.ndarray:
         index, odd = self._embedding()
@@ -136,8 +165,15 @@ class HBFamily:
         return J2[np.ix_(odd, odd)]
 
     def flip_matrix_dW(self, A: np.ndarray, W: float, p: float) -> np.ndarray:
-        _, odd = self._embedding()
-        return self.doubled().jacobian_dW(self.embed(A), W, p)[np.ix_(odd, odd)]
+        """``dM/dW`` of :meth:`flip_matrix`: the odd block of the doubled linear part's
+        (``D`` maps each harmonic to itself, so the block is that of the odd rows of ``D``)."""
+        dbl = self.doubled()
+        D, D2 = dbl._operators()
+        o = (dbl.basis.orders % 2) == 1
+        sysm = self.system(p)
+        nu = dbl.basis.frequency(W)
+        return (np.kron(sysm.damping, D[np.ix_(o, o)])
+                + 2.0 * nu * np.kron(sysm.mass, D2[np.ix_(o, o)])) / dbl.basis.subharmonic
 
     def flip_gradient(self, A: np.ndarray, W: float, p: float, v: np.ndarray,
                       w: np.ndarray) -> np.ndarray:
@@ -165,11 +201,10 @@ class HBFamily:
         a perturbation ``exp(lambda tau) y(t)``: ``d/dtau -> lambda + nu d/dt``):
         ``C (x) I + 2 nu M (x) D``. At a fold ``w^T H' v`` vanishes where the zero exponent
         becomes double: a multiplier +1 of algebraic multiplicity two (1:1 resonance)."""
-        hb = self.problem(p).hb
-        sysm = hb.system
+        sysm = self.system(p)
         nu = self.basis.frequency(W)
         eye = np.eye(self.basis.size)
-        return np.kron(sysm.damping, eye) + 2.0 * nu * np.kron(sysm.mass, hb._D)
+        return np.kron(sysm.damping, eye) + 2.0 * nu * np.kron(sysm.mass, self._operators()[0])
 
     # -- Neimark-Sacker: the monodromy ------------------------------------------------------------
     def monodromy(self, A: np.ndarray, W: float, p: float) -> np.ndarray:
@@ -180,6 +215,11 @@ class HBFamily:
     # -- grazing: extremes of the gap coordinate --------------------------------------------------
     def half_gap(self, p: float, element: int) -> float:
         return float(self.system(p).backlash[element].half_gap)
+
+    def extreme_dW(self, A: np.ndarray, W: float, p: float, element: int, which: str
+                   ) -> float:
+        """``d u_ext/dW`` at fixed coefficients: zero (``u`` is written in the phase)."""
+        return 0.0
 
     def extreme(self, A: np.ndarray, W: float, p: float, element: int, which: str
                 ) -> tuple[float, np.ndarray]:
@@ -209,7 +249,8 @@ def directional_jacobian(jacobian: Callable[[np.ndarray], np.ndarray], A: np.nda
 
 def extremum(real: np.ndarray, which: str) -> tuple[float, float]:
     """``(value, phase)`` of the global ``max`` or ``min`` of a real trigonometric
-    polynomial: the best of a dense grid, polished by Newton on ``x'(t) = 0``."""
+    polynomial: the best of a dense grid, polished by Newton on ``x'(t) = 0`` within that
+    grid cell."""
     if which not in ("max", "min"):
         raise ValueError(f"which: 'max' or 'min' (got {which!r})")
     real = np.asarray(real, dtype=float)
@@ -223,21 +264,22 @@ def extremum(real: np.ndarray, which: str) -> tuple[float, float]:
     spec[: c.size] = c * n_grid
     x = np.fft.irfft(spec, n_grid)
     k = int(np.argmax(sign * x))
-    t = 2.0 * np.pi * k / n_grid
     cell = 2.0 * np.pi / n_grid
-    t0 = t
+    t0 = t = cell * k
+    n = np.arange(1, degree + 1)
+    a, b = real[1::2], real[2::2]
     for _ in range(12):
-        d1 = float(evaluate(real, np.array(t), 1))
-        d2 = float(evaluate(real, np.array(t), 2))
+        cs, sn = np.cos(n * t), np.sin(n * t)
+        d1 = float(np.dot(n, b * cs - a * sn))
+        d2 = -float(np.dot(n * n, a * cs + b * sn))
         if d2 == 0.0:
             break
-        step = float(np.clip(-d1 / d2, -cell, cell))
-        t += step
-        if abs(t - t0) > cell:  # stay within the grid cell of the best sample
-            t = t0 + np.sign(t - t0) * cell
+        step = -d1 / d2
+        t = float(np.clip(t + step, t0 - cell, t0 + cell))  # stay in the best sample's cell
         if abs(step) < 1e-15:
             break
-    return float(evaluate(real, np.array(t))), float(t)
+    value = float(real[0] + np.dot(a, np.cos(n * t)) + np.dot(b, np.sin(n * t)))
+    return value, t
 
 
 __all__ = ["HBFamily", "directional_jacobian", "extremum"]

@@ -56,6 +56,7 @@ def continue_boundary(
     stability: Callable | bool | None = True,
     directions: tuple[int, ...] = (1, -1),
     codim2: bool = True,
+    W_range: tuple[float, float] | None = None,
     on_point: Callable[[BranchPoint], None] | None = None,
 ) -> BoundaryCurve:
     """Continue the boundary ``kind`` through ``(A0, W0, p0)`` over ``p_range``.
@@ -66,7 +67,8 @@ def continue_boundary(
     reaches an end of the range, the step size fails, or the curve closes on itself (then it
     is traced once). ``stability`` (default: exact Floquet multipliers) is computed at every
     point: the codimension-2 tests need it. ``codim2`` detects and locates the
-    codimension-2 points (:func:`geardyn.continuation.codim2.scan`). A start that does not
+    codimension-2 points (:func:`geardyn.continuation.codim2.scan`). ``W_range`` bounds the
+    base frequency too: a way stops at the first point outside it. A start that does not
     converge raises :class:`~geardyn.errors.ConvergenceError`; a curve that stops early keeps
     its points, its ``status`` and ``message`` say why.
     """
@@ -97,7 +99,7 @@ def continue_boundary(
         _restore(cond, at_start)
         cont = _restored(prob, first, direction, opts, stability, family.n_dof)
         pts, reason, closed, st = _run(cont, prob, first, on_point if not halves else None,
-                                       found if codim2 else None, kind)
+                                       found if codim2 else None, kind, W_range)
         halves.append(pts)
         reasons.append(reason)
         if not st.success and status.success:
@@ -164,32 +166,96 @@ def _restore(cond: Condition, state: dict) -> None:
         setattr(cond, k, v.copy() if isinstance(v, np.ndarray) else v)
 
 
+#: corners (where a curve's tangent jumps: a fold or grazing of the contact pattern, where
+#: the residual is not twice differentiable) a way may pass before it stops
+MAX_CORNERS = 30
+#: steps below this arclength, this many in a row, mean the driver is creeping up to a
+#: corner (each longer step bends too much and is refused): pass it instead
+CORNER_DS, CORNER_STEPS = 1e-6, 6
+
+
 def _run(cont: Continuation, prob: BoundaryProblem, first: BranchPoint, on_point, found,
-         kind: str):
+         kind: str, W_range: tuple[float, float] | None = None):
     """Iterate one way from ``first``: borders follow the curve, codimension-2 points are
-    scanned between consecutive points, and the run stops when the curve closes on itself
-    (or, for Neimark-Sacker, where it ends)."""
+    scanned between consecutive points, corners are passed (:func:`hop`), and the run stops
+    when the curve closes on itself (or, for Neimark-Sacker, where it ends)."""
     points: list[BranchPoint] = [first]
     far = 0.0
-    try:
-        for q in cont:
-            prob.condition.accept(prob.info(q.A, q.lam))
-            if found is not None:
-                found += c2.scan(cont, prob, points[-1], q, kind)
-            d = distance(cont, q, first)
-            far = max(far, d)
-            ended = c2.ends_curve(kind, points[-1], q)
-            points.append(q)
-            if on_point is not None:
-                on_point(q)
-            if closes(cont, points[:-1], q, far, d):
-                return points, "closed on itself", True, Status.SUCCESS
-            if ended:
-                return points, ("the Neimark-Sacker pair turned real (a strong resonance): "
-                                "beyond it the curve is a neutral saddle"), False, Status.SUCCESS
-    except ConvergenceError as exc:
-        return points, f"corrector failed ({exc})", False, Status.FAILED
-    return points, cont.stop_reason, False, cont.status
+    corners = 0
+    budget = cont.options.max_points
+    while True:
+        creeping = 0
+        try:
+            for q in cont:
+                prob.condition.accept(prob.info(q.A, q.lam))
+                if found is not None:
+                    found += c2.scan(cont, prob, points[-1], q, kind)
+                d = distance(cont, q, first)
+                far = max(far, d)
+                ended = c2.ends_curve(kind, points[-1], q)
+                points.append(q)
+                if on_point is not None:
+                    on_point(q)
+                if closes(cont, points[:-1], q, far, d):
+                    return points, "closed on itself", True, Status.SUCCESS
+                if W_range is not None and not min(W_range) <= q.A[-1] <= max(W_range):
+                    return (points, f"left the frequency window W in [{min(W_range):.6g}, "
+                            f"{max(W_range):.6g}] at W = {q.A[-1]:.6g}", False,
+                            Status.SUCCESS)
+                if ended:
+                    return points, ("the Neimark-Sacker pair turned real (a strong "
+                                    "resonance): beyond it the curve is a neutral saddle"
+                                    ), False, Status.SUCCESS
+                creeping = creeping + 1 if q.ds < CORNER_DS else 0
+                if creeping >= CORNER_STEPS:
+                    break
+        except ConvergenceError as exc:
+            return points, f"corrector failed ({exc})", False, Status.FAILED
+        left = budget - len(points)
+        if cont.status is not Status.STEP_TOO_SMALL and creeping < CORNER_STEPS:
+            break
+        q = hop(cont, points[-1]) if corners < MAX_CORNERS and left >= 2 else None
+        if q is None:
+            reason = (cont.stop_reason if cont.status is Status.STEP_TOO_SMALL
+                      else f"stuck at a corner at lam = {points[-1].lam:.8g}")
+            note = f" (after {corners} corner(s))" if corners else ""
+            return points, reason + note, False, Status.STEP_TOO_SMALL
+        corners += 1
+        prob.condition.accept(prob.info(q.A, q.lam))
+        if found is not None:
+            found += c2.scan(cont, prob, points[-1], q, kind)
+        points.append(q)
+        if on_point is not None:
+            on_point(q)
+        opts = ContinuationOptions(**{**cont.options.__dict__, "max_points": left})
+        cont = _restored(prob, q, 1, opts, cont.stability, int(round(1 / cont.wA)))
+    note = f" (after {corners} corner(s))" if corners else ""
+    return points, cont.stop_reason + note, False, cont.status
+
+
+def hop(cont: Continuation, last: BranchPoint) -> BranchPoint | None:
+    """Pass a corner of the curve: where the step size collapsed because the tangent jumps
+    (a kink of the residual's derivative: a contact interval appearing at grazing), correct
+    from a step of growing length along the last tangent, keep the first point that lies
+    beyond it, and give it the null vector of ``[dG/dY, dG/dlam]`` there as tangent, oriented
+    along the chord. ``None`` if no length works."""
+    y = np.concatenate([last.A, [last.lam]])
+    for delta in (1e-4, 1e-3, 1e-2, 3e-2):
+        yc, it, ok, _ = cont.correct(y + delta * last.tangent, last.tangent)
+        if not ok:
+            continue
+        chord = yc - y
+        if np.sqrt(cont._dot(chord, chord)) < 0.25 * delta:
+            continue
+        G, J, Jl = cont.problem.evaluate(yc[:-1], yc[-1])
+        if not np.all(np.isfinite(J)):
+            continue
+        t = np.linalg.svd(np.column_stack([J, Jl]))[2][-1]
+        t = t / np.sqrt(cont._dot(t, t))
+        if cont._dot(t, chord) < 0:
+            t = -t
+        return cont._make_point(yc, t, it, delta, cont.last_residual)
+    return None
 
 
 def trace_isola(

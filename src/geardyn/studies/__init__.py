@@ -8,7 +8,9 @@
   ``Comparison``;
 * :func:`bifurcation`: Poincare bifurcation diagrams (``geardyn bifurcation``) ->
   ``BifurcationResult``;
-* :func:`basins`: basins of attraction (``geardyn basins``) -> ``BasinResult``.
+* :func:`basins`: basins of attraction (``geardyn basins``) -> ``BasinResult``;
+* :func:`map` (also :func:`regime_map`): two-parameter maps, boundary curves with their
+  codimension-2 points and regime charts (``geardyn map``) -> ``MapResult``.
 
 Every result has ``status``, ``success`` and ``message`` (:mod:`geardyn.status`), its data
 as arrays and tables, ``to_dataset()`` (an :class:`xarray.Dataset`) and ``write(folder)``
@@ -27,6 +29,8 @@ _EXPORTS = {
     "comparison": "geardyn.studies.crosscheck",
     "bifurcation": "geardyn.studies.diagram",
     "basins": "geardyn.studies.attractors",
+    "map": "geardyn.studies.maps",
+    "regime_map": "geardyn.studies.maps",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -214,6 +214,96 @@ def variant(problem: Any, values: Mapping[str, float], *, linear: bool = False
     return (system.with_half_gaps(0.0) if linear else system), IDENTITY
 
 
+def builder(problem: Any, name: str):
+    """``value -> System``: what ``variant(problem, {name: value})[0]`` gives, built fast for
+    the many values a continuation in ``name`` visits. A gear pair is rebuilt from its
+    fields; a key path of a generic system that names a number of the system (an entry of
+    ``mass``/``damping``/``stiffness``, of a backlash element's ``coordinate``/``load``, its
+    ``stiffness``/``half_gap``, an ``offset``/``stiffness_variation`` or ``forcing`` term's
+    ``cos``/``sin``) is written into the resolved system directly (the number the config
+    resolution would put there; the system validates it), any other path resolves the
+    config (the validated route, 1 ms a value)."""
+    if problem.gear is not None or not name.startswith("system."):
+        return lambda value: variant(problem, {name: value})[0]
+    from geardyn.io.config import _parse_path
+
+    path = _parse_path(name, f"--param {name}")[1:]
+    patch = _patcher(problem.system, path)
+    if patch is None:
+        return lambda value: variant(problem, {name: value})[0]
+    return patch
+
+
+def _patcher(system: System, path: tuple):
+    """``value -> System`` writing ``value`` at ``path`` (0-based indices) of ``system``, or
+    ``None`` when the path is not one :func:`builder` knows."""
+    import dataclasses
+
+    import numpy as np
+
+    def entry(array, index):
+        def put(value):
+            a = np.array(array, dtype=float)
+            a[index] = float(value)
+            a.setflags(write=False)
+            return a
+        return put
+
+    def with_(**changes):
+        # the validated system with fields replaced by values validated on their own (a
+        # Forcing or Backlash validates itself; a damping or stiffness entry changes no
+        # shape, the only rule System checks for them): System's own checks (symmetric,
+        # positive definite mass, ...) need not run again for every value
+        new = object.__new__(type(system))
+        for f in dataclasses.fields(system):
+            object.__setattr__(new, f.name, changes.get(f.name, getattr(system, f.name)))
+        return new
+
+    head = path[0] if path else None
+    try:
+        if head == "mass" and len(path) == 3:
+            put = entry(system.mass, (path[1], path[2]))
+            return lambda v: dataclasses.replace(system, mass=put(v))
+        if head in ("damping", "stiffness") and len(path) == 3:
+            put = entry(getattr(system, head), (path[1], path[2]))
+            return lambda v: with_(**{head: put(v)})
+        if head == "forcing" and len(path) == 3 and path[2] in ("cos", "sin"):
+            f = system.forcing[path[1]]
+
+            def forcing(v):
+                terms = list(system.forcing)
+                terms[path[1]] = dataclasses.replace(f, **{path[2]: float(v)})
+                return with_(forcing=tuple(terms))
+            return forcing
+        if head == "backlash" and len(path) >= 3:
+            e = system.backlash[path[1]]
+            field_ = path[2]
+            if field_ in ("stiffness", "half_gap") and len(path) == 3:
+                new = lambda v: dataclasses.replace(e, **{field_: float(v)})  # noqa: E731
+            elif field_ in ("coordinate", "load") and len(path) == 4:
+                put = entry(getattr(e, field_), path[3])
+                new = lambda v: dataclasses.replace(e, **{field_: put(v)})  # noqa: E731
+            elif (field_ in ("offset", "stiffness_variation") and len(path) == 5
+                  and path[4] in ("cos", "sin")):
+                t = getattr(e, field_)[path[3]]
+
+                def new(v):
+                    terms = list(getattr(e, field_))
+                    terms[path[3]] = dataclasses.replace(t, **{path[4]: float(v)})
+                    return dataclasses.replace(e, **{field_: tuple(terms)})
+            else:
+                return None
+
+            def element(v):
+                elements = list(system.backlash)
+                elements[path[1]] = new(v)
+                return with_(backlash=tuple(elements))
+            return element
+    except (IndexError, TypeError):
+        return None
+    return None
+
+
 def unit_of(problem: Any, name: str) -> str:
     """The unit of parameter ``name`` (``dimensionless`` for omega and key paths)."""
     if problem.gear is not None and is_gear_parameter(name):
@@ -223,5 +313,5 @@ def unit_of(problem: Any, name: str) -> str:
     return "dimensionless"
 
 
-__all__ = ["GearParameter", "SystemParameter", "is_gear_parameter", "parameter", "unit_of",
-           "variant"]
+__all__ = ["GearParameter", "SystemParameter", "builder", "is_gear_parameter", "parameter",
+           "unit_of", "variant"]
