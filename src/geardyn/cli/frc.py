@@ -57,13 +57,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--to", dest="stop", metavar="W2", type=common.finite_float,
                         required=True, help="end of the range (same unit as --from)")
     parser.add_argument("--param", default="omega", metavar="omega|NAME",
-                        help="continuation parameter: omega (default) or a gear parameter "
-                        "(c0, e0, f0, Tdm, km, b, ..., SI units) at fixed --omega")
+                        help="continuation parameter: omega (default), a gear parameter "
+                        "(c0, e0, f0, Tdm, km, b, ..., SI units) or, for a generic [system], "
+                        "a config key path as --set takes it (system.forcing[2].cos), at "
+                        "fixed --omega")
     parser.add_argument("--omega", metavar="W", type=common.positive_float,
                         help="fixed frequency (dimensionless) for --param NAME")
     parser.add_argument("--family", metavar="NAME=v1,v2,...", type=_family,
                         help="one curve per value of a gear parameter (SI units), e.g. "
-                        "c0=0.5,1,2")
+                        "c0=0.5,1,2, or of a [system] key path, e.g. "
+                        "system.forcing[2].cos=0.1,0.2")
     parser.add_argument("--compare-linear", action="store_true",
                         help="overlay the curve without backlash (b = 0, seed Fig. 4)")
     parser.add_argument("--max-points", metavar="N", type=common.positive_int, default=1000,

@@ -315,6 +315,8 @@ class BoundaryProblem:
         convergence from quadratic to linear at a rate ~h = 1e-6 per iteration; what the
         corrector converges to, and every located point, are exact."""
         A, W, p = self.split(Y, lam)
+        if not (math.isfinite(W) and W > 0):  # a trial beyond W = 0: a failed trial
+            raise ConfigError(f"W: must be a finite number > 0 (got {W!r})")
         fam = self.family
         R, RA, RW = fam.evaluate(A, W, p)
         h = P_STEP * max(1.0, abs(p))

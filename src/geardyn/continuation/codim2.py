@@ -16,6 +16,8 @@ with simple zeros:
 * on a **Neimark-Sacker** curve: ``kappa - cos(2 pi / k)`` with ``kappa = Re mu`` of the
   critical pair (strong resonances **1:1, 1:2, 1:3, 1:4**); past 1:1 or 1:2 the pair is real
   and the curve a neutral saddle, so it ends there;
+* on the other curves: the ``p``-component of the tangent (a **turning point**: two of
+  their points at one ``p`` merge, e.g. a period-2 region closes);
 * everywhere: the other boundaries' matrices (``sign(det M) sigma_min(M)/sigma_max(M)`` of
   ``dR/dA``, of the period-doubling matrix and, with two or more DOF, of the bialternate
   product; a bialternate zero counts only when the critical pair is complex) give
@@ -54,6 +56,13 @@ NAMES = {
     ("grazing", "flip"): "flip_grazing",
     ("grazing", "ns"): "ns_grazing",
 }
+#: turning points in p of the other boundaries: two of their points at one p merge
+TURNING_NAMES = {"period_doubling": "flip_turning", "neimark_sacker": "ns_turning",
+                 "grazing": "grazing_turning"}
+TURNING_DETAIL = {"period_doubling": "two period-doubling points merge: the period-2 region "
+                                     "between them ends",
+                  "neimark_sacker": "two Neimark-Sacker points merge",
+                  "grazing": "two grazing points merge: the impact region between them ends"}
 GRAZING_NAMES = {"fold": "fold_grazing", "period_doubling": "flip_grazing",
                  "neimark_sacker": "ns_grazing", "grazing": "double_grazing"}
 #: kappa of the strong resonances 1:k (cos(2 pi / k))
@@ -108,7 +117,7 @@ def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, 
     memo = getattr(sol, "_memo", None)
     key = ("codim2-tests", kind)
     if memo is not None and key in memo:
-        return memo[key]
+        return _with_turn(memo[key], pt, kind)
     fam = prob.family
     A, W, p = prob.split(pt.A, pt.lam)
     out: dict[str, float] = {}
@@ -139,7 +148,15 @@ def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, 
     out.update(_grazing_tests(sol, skip=prob.condition.detail if kind == "grazing" else ""))
     if memo is not None:
         memo[key] = out
-    return out
+    return _with_turn(out, pt, kind)
+
+
+def _with_turn(tests: dict[str, float], pt: BranchPoint, kind: str) -> dict[str, float]:
+    """``tests`` and, off fold curves, ``dp/ds`` (the curve turns in ``p``): from the point's
+    tangent, not memoised with its solution (the start point is left both ways)."""
+    if kind == "fold":
+        return tests
+    return {**tests, "turn": float(pt.tangent[-1])}
 
 
 def ends_curve(kind: str, p: BranchPoint, q: BranchPoint) -> bool:
@@ -192,6 +209,8 @@ def _record(prob, kind, name, src, ok, p, q, a, b) -> Codim2Point | None:
         if not _complex_pair(mu):
             return None  # a neutral saddle (real pair with product 1): no bifurcation
         c2kind = NAMES[(kind, name)]
+    elif name == "turn":
+        c2kind, detail = TURNING_NAMES[kind], TURNING_DETAIL[kind]
     elif (kind, name) == ("fold", "isola"):
         c2kind, detail = isola_kind(prob, src) if ok else ("isola", "bracketed: not "
                                                             "classified")

@@ -179,6 +179,9 @@ def _run(cont: Continuation, prob: BoundaryProblem, first: BranchPoint, on_point
     """Iterate one way from ``first``: borders follow the curve, codimension-2 points are
     scanned between consecutive points, corners are passed (:func:`hop`), and the run stops
     when the curve closes on itself (or, for Neimark-Sacker, where it ends)."""
+    # the start as the driver leaves it: its tangent points this way (the tests that use the
+    # tangent, turning points, compare it with the next point's)
+    first = cont.points[0] if cont.points else first
     points: list[BranchPoint] = [first]
     far = 0.0
     corners = 0

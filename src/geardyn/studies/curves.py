@@ -604,7 +604,7 @@ class _Study:
 
     def _trace(self, curve, system, W, fixed, lam_from, lam_to, copt, ctx):
         from geardyn.continuation.frc import frequency_response, parameter_response
-        from geardyn.studies.parameters import variant
+        from geardyn.studies.parameters import builder
 
         o, spec = self.o, curve.spec
         resume, on_state, finish = self._recorder(curve, str(spec.index), 1, ctx)
@@ -614,8 +614,8 @@ class _Study:
                                         hb_options=self.hb_options, options=copt,
                                         stability=stab, resume=resume, on_state=on_state)
         else:
-            def build(v):
-                return variant(self.problem, {**fixed, o.param: v}, linear=spec.linear)[0]
+            # a key path is written into the resolved system (no config resolution per value)
+            build = builder(self.problem, o.param, fixed, linear=spec.linear)
 
             branch = parameter_response(build, o.param, W, lam_from, lam_to, self.basis,
                                         hb_options=self.hb_options, options=copt,

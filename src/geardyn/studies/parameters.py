@@ -214,8 +214,10 @@ def variant(problem: Any, values: Mapping[str, float], *, linear: bool = False
     return (system.with_half_gaps(0.0) if linear else system), IDENTITY
 
 
-def builder(problem: Any, name: str):
-    """``value -> System``: what ``variant(problem, {name: value})[0]`` gives, built fast for
+def builder(problem: Any, name: str, fixed: Mapping[str, float] | None = None, *,
+            linear: bool = False):
+    """``value -> System``: what ``variant(problem, {**fixed, name: value}, linear=linear)[0]``
+    gives, built fast for
     the many values a continuation in ``name`` visits. A gear pair is rebuilt from its
     fields; a key path of a generic system that names a number of the system (an entry of
     ``mass``/``damping``/``stiffness``, of a backlash element's ``coordinate``/``load``, its
@@ -223,14 +225,19 @@ def builder(problem: Any, name: str):
     ``cos``/``sin``) is written into the resolved system directly (the number the config
     resolution would put there; the system validates it), any other path resolves the
     config (the validated route, 1 ms a value)."""
+    fixed = dict(fixed or {})
+
+    def slow(value: float) -> System:
+        return variant(problem, {**fixed, name: value}, linear=linear)[0]
+
     if problem.gear is not None or not name.startswith("system."):
-        return lambda value: variant(problem, {name: value})[0]
+        return slow
     from geardyn.io.config import _parse_path
 
     path = _parse_path(name, f"--param {name}")[1:]
-    patch = _patcher(problem.system, path)
-    if patch is None:
-        return lambda value: variant(problem, {name: value})[0]
+    patch = _patcher(variant(problem, fixed, linear=linear)[0], path)
+    if patch is None or (linear and path[0] == "backlash"):
+        return slow  # (b = 0 is imposed after the values: patch nothing it would undo)
     return patch
 
 
