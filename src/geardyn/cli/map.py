@@ -35,7 +35,8 @@ Writes to --out DIR:
                (kind: fold, period_doubling, neimark_sacker, grazing)
   points.json  codimension-2 points (kind, omega, NAME, located or bracketed, curve), why
                each curve stopped, the start points
-  map.csv      omega,NAME,chain,motion,period,lyapunov,impact,...: one row per cell and chain
+  map.csv      omega,NAME,chain,motion,period,lyapunov,impact,amplitude,...: one row per
+               cell and chain (amplitude: half the peak-to-peak of q, which attractor)
   map.png      classes as colours per chain (motion, impact regime), curves on top, cusps
                and isolas marked;  map.nc  everything (netCDF);  config.toml, run.json
 Units: omega = w1/w0 (dimensionless) for a gear pair, W for a generic [system]; NAME in its

@@ -176,6 +176,8 @@ def scan(cont, prob: BoundaryProblem, p: BranchPoint, q: BranchPoint, kind: str
         b = tq.get(name)
         if b is None or not (np.isfinite(a) and np.isfinite(b)) or a * b >= 0:
             continue
+        if max(abs(a), abs(b)) <= DEGENERATE * _test_scale(p, name):
+            continue  # zero along the curve (a symmetric orbit grazes both flanks at once)
         if name in ("r3", "r4") and abs(kappa(np.asarray(q.stability.multipliers))) > 1:
             continue  # kappa passed these values as a real pair: no resonance
 
@@ -190,6 +192,19 @@ def scan(cont, prob: BoundaryProblem, p: BranchPoint, q: BranchPoint, kind: str
         if point is not None:
             out.append(point)
     return out
+
+
+#: a test this small (relative to its scale) at both ends of a step vanishes along the curve:
+#: a sign change of round-off, no codimension-2 point
+DEGENERATE = 1e-9
+
+
+def _test_scale(pt: BranchPoint, name: str) -> float:
+    """The scale of a test: the gaps for grazing tests (a distance in u), 1 for the others
+    (normalised)."""
+    if name.startswith("graze:"):
+        return max([1.0] + [e.half_gap for e in pt.solution.system.backlash])
+    return 1.0
 
 
 def _record(prob, kind, name, src, ok, p, q, a, b) -> Codim2Point | None:

@@ -181,6 +181,9 @@ class MapCell:
     steps: int
     wall_time: float = field(default=0.0, compare=False)
     error: str = ""
+    #: half the peak-to-peak of q over the recorded window: which attractor (coexisting ones
+    #: of one class differ in it)
+    amplitude: float = math.nan
 
 
 def unbounded(message: str) -> Motion:
@@ -213,7 +216,7 @@ def compute_chunk(task: ChartChunk) -> list[MapCell]:
             continue
         x, v = rec.final_state
         out.append(MapCell(i, task.j, task.chain, W, classify(rec, plan.classify), x, v,
-                           rec.steps, rec.wall_time))
+                           rec.steps, rec.wall_time, "", 0.5 * float(np.ptp(rec.q))))
         state = (x, v) if task.chain != "static" else None
     return out
 
@@ -231,6 +234,7 @@ def encode_cells(cells: Sequence[MapCell]) -> tuple[dict[str, np.ndarray], dict]
         "x_final": np.stack([c.x_final for c in cells]),
         "v_final": np.stack([c.v_final for c in cells]),
         "steps": np.array([c.steps for c in cells], dtype=np.int64),
+        "amplitude": np.array([c.amplitude for c in cells], dtype=float),
         **{k: np.array([getattr(c.motion, k) for c in cells], dtype=float) for k in _FLOATS},
     }
     meta = {"chain": cells[0].chain if cells else "",
@@ -257,7 +261,8 @@ def decode_cells(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> l
         out.append(MapCell(int(arrays["i"][k]), int(arrays["j"][k]), meta["chain"],
                            float(arrays["W"][k]), motion, arrays["x_final"][k].copy(),
                            arrays["v_final"][k].copy(), int(arrays["steps"][k]),
-                           float(meta.get("wall_time", 0.0)) / n, info.get("error", "")))
+                           float(meta.get("wall_time", 0.0)) / n, info.get("error", ""),
+                           float(arrays["amplitude"][k])))
     return out
 
 
@@ -282,7 +287,7 @@ class ChartOutcome:
         (``period-n`` / ``quasi-periodic`` / ``chaotic`` / ``unbounded``), ``impact``,
         ``period`` (0 where not periodic), ``lyapunov``; empty cells are ``""``/NaN."""
         shape = (len(self.plan.values), len(self.plan.omegas))
-        numeric = what in ("period", "lyapunov", "lyapunov_per_period")
+        numeric = what in ("period", "lyapunov", "lyapunov_per_period", "amplitude")
         out = np.full(shape, np.nan) if numeric else np.full(shape, "", dtype=object)
         for c in self.cells:
             if c.chain != chain:
@@ -291,6 +296,8 @@ class ChartOutcome:
                 out[c.j, c.i] = c.motion.label
             elif what == "period":
                 out[c.j, c.i] = c.motion.period or 0
+            elif what == "amplitude":
+                out[c.j, c.i] = c.amplitude
             else:
                 out[c.j, c.i] = getattr(c.motion, what)
         return out

@@ -253,11 +253,12 @@ class MapResult(Outcome):
 
     def map_table(self) -> dict[str, list]:
         """``map.csv``: ``omega, NAME, chain, motion, period, lyapunov, impact`` then
-        ``lyapunov_per_period``, ``flank``, ``settled``, ``W``, ``error``; one row per cell and
-        chain (empty without a grid)."""
+        ``amplitude`` (half the peak-to-peak of q over the recorded window: which of
+        coexisting attractors), ``lyapunov_per_period``, ``flank``, ``settled``, ``W``,
+        ``error``; one row per cell and chain (empty without a grid)."""
         names = [k.replace("NAME", self.name) for k in MAP_COLUMNS]
-        cols: dict[str, list] = {k: [] for k in names + ["lyapunov_per_period", "flank",
-                                                           "settled", "W", "error"]}
+        cols: dict[str, list] = {k: [] for k in names + ["amplitude", "lyapunov_per_period",
+                                                           "flank", "settled", "W", "error"]}
         if self.chart is None:
             return cols
         plan = self.chart.plan
@@ -270,6 +271,7 @@ class MapResult(Outcome):
             cols["period"].append("" if m.period is None else m.period)
             cols["lyapunov"].append(m.lyapunov)
             cols["impact"].append(m.impact)
+            cols["amplitude"].append(c.amplitude)
             cols["lyapunov_per_period"].append(m.lyapunov_per_period)
             cols["flank"].append(m.flank)
             cols["settled"].append(int(m.settled))
@@ -364,6 +366,7 @@ class MapResult(Outcome):
             impact = np.full(shape, -1, dtype=np.int8)
             period = np.zeros(shape, dtype=np.int32)
             lyap = np.full(shape, np.nan)
+            amp = np.full(shape, np.nan)
             for c in self.chart.cells:
                 k = plan.chains.index(c.chain)
                 motion[k, c.j, c.i] = MOTIONS.index(c.motion.motion)
@@ -371,7 +374,11 @@ class MapResult(Outcome):
                                        if c.motion.impact in REGIMES else -1)
                 period[k, c.j, c.i] = c.motion.period or 0
                 lyap[k, c.j, c.i] = c.motion.lyapunov
+                amp[k, c.j, c.i] = c.amplitude
             dims = ("chain", "param", "omega")
+            data["amplitude"] = (dims, amp, {"long_name": "half the peak-to-peak of q over "
+                                                          "the recorded window",
+                                             "units": "dimensionless"})
             data["motion"] = (dims, motion, {
                 "long_name": "motion class", "flag_values": np.arange(len(MOTIONS),
                                                                       dtype=np.int8),

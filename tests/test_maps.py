@@ -1,0 +1,285 @@
+"""Two-parameter maps (studies/maps.py, studies/chart.py, cli/map.py): the regime chart
+against ``geardyn bifurcation`` runs along lines of the map, the boundary curves against
+the chart read as a person reads it (the chains disagree between the fold curves, contact
+starts at the grazing curve), the command's files and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import geardyn as g
+from geardyn.analysis.poincare import RecordSettings
+from geardyn.cli.main import main
+from geardyn.continuation.twoparameter import crossings
+from geardyn.io.config import loads_config
+from geardyn.io.store import read_csv
+from geardyn.studies.maps import _hb_family
+
+#: a linear spring stiffened by contact (hardening resonance, hysteresis between two folds)
+SPRING = """
+[system]
+mass = [[1.0]]
+damping = [[0.08]]
+stiffness = [[1.0]]
+[[system.backlash]]
+coordinate = [1.0]
+load = [1.0]
+stiffness = 1.0
+half_gap = 1.0
+[[system.forcing]]
+dof = 1
+harmonic = 1
+cos = 0.25
+"""
+#: a preloaded impact oscillator (no spring; period doubling and chaos)
+PRELOAD = """
+[system]
+mass = [[1.0]]
+damping = [[0.12]]
+stiffness = [[0.0]]
+[[system.backlash]]
+coordinate = [1.0]
+load = [1.0]
+stiffness = 1.0
+half_gap = 1.0
+[[system.forcing]]
+dof = 1
+harmonic = 0
+cos = 0.2
+[[system.forcing]]
+dof = 1
+harmonic = 1
+cos = 0.15
+"""
+FORCE = "system.forcing[1].cos"
+SETTINGS = RecordSettings(transient=200, record=40)
+
+
+@pytest.fixture(scope="module")
+def spring_map():
+    problem = loads_config(SPRING)
+    result = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, grid=(15, 4),
+                           curves=["fold", "grazing"], settings=SETTINGS)
+    return problem, result
+
+
+def _crossings(problem, result, kind, p):
+    fam = _hb_family(problem, FORCE)
+    out = []
+    for t in result.curves:
+        if t.curve.kind == kind:
+            out += [float(q.A[-1]) for q in crossings(fam, t.curve, p)]
+    return sorted(out)
+
+
+def test_chains_disagree_exactly_between_the_fold_curves(spring_map):
+    """Read the map: where the fold curves give two stable branches (between the folds at
+    that forcing), the up chain (following the resonance up) and the down chain (coming
+    from above) sit on different attractors; everywhere else they agree."""
+    problem, result = spring_map
+    assert result.success
+    chart = result.chart
+    omegas = np.array(chart.plan.omegas)
+    up, down = chart.grid("up", "amplitude"), chart.grid("down", "amplitude")
+    margin = 0.02
+    inside_seen = 0
+    for j, p in enumerate(chart.plan.values):
+        folds = _crossings(problem, result, "fold", p)
+        lo, hi = (folds[0], folds[-1]) if len(folds) == 2 else (np.inf, -np.inf)
+        for i, w in enumerate(omegas):
+            scale = max(up[j, i], down[j, i])
+            if lo + margin < w < hi - margin:
+                inside_seen += 1
+                assert abs(up[j, i] - down[j, i]) > 0.3 * scale, (p, w)
+            elif w < lo - margin or w > hi + margin:
+                assert abs(up[j, i] - down[j, i]) <= 1e-3 * scale, (p, w)
+    assert inside_seen >= 4
+    # below the cusp there are no folds and no hysteresis
+    cusp = next(c for c in result.codim2 if c["kind"] == "cusp")
+    assert chart.plan.values[0] < cusp[FORCE]
+    np.testing.assert_allclose(up[0], down[0], rtol=1e-3)
+
+
+def test_contact_begins_at_the_grazing_curve(spring_map):
+    """Up chain: in contact from the lower grazing frequency to the upper fold (where it
+    jumps off the resonance); down chain: from the lower grazing frequency to the grazing
+    at the lower fold; no contact anywhere below the grazing curve's lowest forcing."""
+    problem, result = spring_map
+    chart = result.chart
+    omegas = np.array(chart.plan.omegas)
+    turning = [c for c in result.codim2 if c["kind"] == "grazing_turning"]
+    assert turning
+    margin = 0.02
+    for j, p in enumerate(chart.plan.values):
+        graze = _crossings(problem, result, "grazing", p)
+        folds = _crossings(problem, result, "fold", p)
+        up, down = chart.grid("up", "impact")[j], chart.grid("down", "impact")[j]
+        if p < turning[0][FORCE]:
+            assert not graze and set(up) == set(down) == {"no_contact"}
+            continue
+        g_lo, g_hi = graze[0], graze[-1]
+        f_hi = folds[-1] if folds else g_hi
+        for i, w in enumerate(omegas):
+            near = min(abs(w - x) for x in (g_lo, g_hi, f_hi)) < margin
+            if near:
+                continue
+            assert (up[i] != "no_contact") == (g_lo < w < f_hi), (p, w, up[i])
+            assert (down[i] != "no_contact") == (g_lo < w < g_hi), (p, w, down[i])
+
+
+def test_chart_agrees_with_bifurcation_runs_along_lines_of_the_map(tmp_path):
+    """Each chain of a row of the chart is the bifurcation diagram in omega at that
+    parameter value: ``geardyn bifurcation --mode fresh|up|down`` gives the same classes,
+    periods and Lyapunov exponents, cell by cell."""
+    problem = loads_config(PRELOAD)
+    omegas = (0.35, 0.45, 0.55, 0.62, 0.7, 0.85)
+    result = g.studies.map(problem, FORCE, 0.15, 0.25, omegas[0], omegas[-1],
+                           grid=(len(omegas), 2), curves=["fold"], starts=1,
+                           settings=SETTINGS)
+    chart = result.chart
+    assert np.allclose(chart.plan.omegas, np.linspace(omegas[0], omegas[-1], len(omegas)))
+    config = tmp_path / "preload.toml"
+    config.write_text(PRELOAD)
+    for j, value in enumerate(chart.plan.values):
+        for mode, chain in (("fresh", "static"), ("up", "up"), ("down", "down")):
+            out = tmp_path / f"bif-{j}-{mode}"
+            argv = ["bifurcation", "--config", str(config), "--set", f"{FORCE}={value!r}",
+                    "--param", "omega", "--from", repr(chart.plan.omegas[0]), "--to",
+                    repr(chart.plan.omegas[-1]), "--steps", str(len(omegas)), "--mode", mode,
+                    "--transient", "200", "--record", "40", "--jobs", "1", "--out", str(out)]
+            assert main(argv) == 0
+            rows = read_csv(out / "motion.csv")
+            labels = chart.grid(chain)[j]
+            periods = chart.grid(chain, "period")[j]
+            lyap = chart.grid(chain, "lyapunov")[j]
+            for i, w in enumerate(chart.plan.omegas):
+                k = [float(v) for v in rows["param"]].index(w)
+                motion, period = rows["motion"][k], rows["period"][k]
+                expect = f"period-{period}" if motion == "periodic" else motion
+                assert labels[i] == expect, (value, chain, w)
+                assert periods[i] == (int(period) if period else 0)
+                assert lyap[i] == pytest.approx(float(rows["lyapunov"][k]), rel=1e-12)
+                assert chart.grid(chain, "impact")[j][i] == rows["impact"][k]
+    assert {c.motion.label for c in chart.cells} - {"period-1"}  # not a trivial chart
+
+
+# -- the command ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def map_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("map")
+    config = d / "spring.toml"
+    config.write_text(SPRING)
+    argv = ["map", "--config", str(config), "--param", FORCE, "--from", "0.05", "--to", "0.4",
+            "--omega-from", "0.8", "--omega-to", "1.5", "--grid", "6x3", "--curves",
+            "fold,grazing", "--transient", "100", "--record", "20", "--jobs", "1",
+            "--out", str(d / "out")]
+    assert main(argv) == 0
+    return d, argv
+
+
+def test_map_writes_the_contract_files(map_run):
+    d, _ = map_run
+    out = d / "out"
+    for name in ("curves.csv", "points.json", "map.csv", "map.png", "map.nc", "config.toml",
+                 "run.json"):
+        assert (out / name).is_file(), name
+    curves = read_csv(out / "curves.csv")
+    assert list(curves)[:5] == ["curve", "kind", "omega", FORCE, "amplitude"]
+    assert set(curves["kind"]) == {"fold", "grazing"}
+    cells = read_csv(out / "map.csv")
+    assert list(cells)[:7] == ["omega", FORCE, "chain", "motion", "period", "lyapunov",
+                               "impact"]
+    assert len(cells["omega"]) == 6 * 3 * 3
+    assert {(c, float(w), float(p)) for c, w, p in zip(cells["chain"], cells["omega"],
+                                                        cells[FORCE], strict=True)} == {
+        (c, w, p) for c in ("static", "up", "down") for w in np.linspace(0.8, 1.5, 6)
+        for p in np.linspace(0.05, 0.4, 3)}
+    points = json.loads((out / "points.json").read_text())
+    assert points["points"]
+    for p in points["points"]:
+        assert {"kind", "omega", FORCE, "located", "status", "curve"} <= set(p)
+        assert p["status"] == ("located" if p["located"] else "bracketed")
+    assert any(p["kind"] == "cusp" for p in points["points"])
+    manifest = json.loads((out / "run.json").read_text())
+    assert manifest["status"] == "complete" and manifest["command"] == "map"
+    import xarray as xr
+
+    with xr.open_dataset(out / "map.nc", engine="scipy") as ds:
+        assert ds["motion"].shape == (3, 3, 6)
+        assert json.loads(ds.attrs["parameters"])["system"]["damping"] == [[0.08]]
+        assert ds.attrs["command_line"].startswith("geardyn map")
+
+
+def test_map_resumes_from_its_chunks_and_replots_the_same_png(map_run, capsys):
+    d, argv = map_run
+    out = d / "out"
+    before = {n: (out / n).read_bytes() for n in ("map.csv", "curves.csv", "map.png")}
+    assert main(argv) == 0
+    manifest = json.loads((out / "run.json").read_text())
+    assert manifest["computed_chunks"] == 0 and manifest["resumed_chunks"] > 0
+    for name, data in before.items():
+        assert (out / name).read_bytes() == data, name
+    assert main(["plot", str(out)]) == 0
+    assert (out / "map.png").read_bytes() == before["map.png"]
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--grid", "0x3"], "--grid"),
+    (["--grid", "4"], "--grid"),
+    (["--curves", "fold,cusp"], "--curves"),
+    (["--solver", "shooting"], "--solver shooting: the shooting solver is not available yet"),
+    (["--solver", "collocation"], "--solver"),
+    (["--integrator", "exact"], "--integrator exact"),
+    (["--omega-to", "0.8"], "--omega-to"),
+    (["--to", "0.05"], "--to"),
+])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, extra, needle):
+    config = tmp_path / "spring.toml"
+    config.write_text(SPRING)
+    out = tmp_path / "never"
+    argv = ["map", "--config", str(config), "--param", FORCE, "--from", "0.05", "--to", "0.4",
+            "--omega-from", "0.8", "--omega-to", "1.5", "--out", str(out)]
+    # later options win: replace the defaults above by the extra ones
+    for k in range(0, len(extra), 2):
+        if extra[k] in argv:
+            i = argv.index(extra[k])
+            del argv[i:i + 2]
+    assert main(argv + extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not out.exists()
+
+
+def test_a_gear_map_needs_a_gear_parameter_and_a_system_map_a_key_path(tmp_path, capsys):
+    config = tmp_path / "spring.toml"
+    config.write_text(SPRING)
+    assert main(["map", "--config", str(config), "--param", "c0", "--from", "0.5", "--to",
+                 "1", "--omega-from", "0.8", "--omega-to", "1.5", "--out",
+                 str(tmp_path / "a")]) == 2
+    assert "--param c0: a generic [system] takes a config key path" in capsys.readouterr().err
+    assert main(["map", "--preset", "paper", "--param", "system.damping[1][1]", "--from",
+                 "0.5", "--to", "1", "--omega-from", "0.2", "--omega-to", "0.4", "--out",
+                 str(tmp_path / "b")]) == 2
+    assert "must be a gear parameter" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_gear_map_curves_in_rotational_frequency(tmp_path):
+    """Paper preset over (omega, c0): omega is w1/w0 (W = 20 omega); the lower fold of the
+    primary resonance goes past c0 = 2.8 where it detaches as an isola."""
+    out = tmp_path / "gear"
+    assert main(["map", "--preset", "paper", "--param", "c0", "--from", "2.0", "--to", "3.0",
+                 "--omega-from", "0.2", "--omega-to", "0.45", "--no-grid", "--curves", "fold",
+                 "--starts", "1", "--out", str(out)]) == 0
+    assert not (out / "map.csv").exists()
+    curves = read_csv(out / "curves.csv")
+    omega, W = (np.array(curves[k], dtype=float) for k in ("omega", "W"))
+    np.testing.assert_allclose(W, 20.0 * omega, rtol=1e-12)
+    points = json.loads((out / "points.json").read_text())
+    assert any(p["kind"] == "isola_merge" and 2.7 < p["c0"] < 2.9 for p in points["points"])
+    assert "c0 [dimensionless]" == points["plot"]["y_label"]
