@@ -283,3 +283,24 @@ def test_gear_map_curves_in_rotational_frequency(tmp_path):
     points = json.loads((out / "points.json").read_text())
     assert any(p["kind"] == "isola_merge" and 2.7 < p["c0"] < 2.9 for p in points["points"])
     assert "c0 [dimensionless]" == points["plot"]["y_label"]
+
+
+def test_period_doubling_curve_separates_period_one_from_period_two():
+    """Paper preset over (omega, c0): left of the period-doubling curve every chain settles
+    on a period-1 attractor, right of it on a period-2 one."""
+    problem = g.problem("paper")
+    result = g.studies.map(problem, "c0", 0.5, 2.5, 0.38, 0.46, grid=(9, 2),
+                           curves=["pd"], starts=1)
+    assert [t.curve.kind for t in result.curves] == ["period_doubling"]
+    fam = _hb_family(problem, "c0")
+    chart = result.chart
+    fmap = problem.frequency
+    for j, p in enumerate(chart.plan.values):
+        (pd,) = [fmap.omega(q.A[-1]) for q in crossings(fam, result.curves[0].curve, p)]
+        for chain in ("static", "up", "down"):
+            labels = chart.grid(chain)[j]
+            for i, w in enumerate(chart.plan.omegas):
+                if w < pd - 0.005:
+                    assert labels[i] == "period-1", (p, chain, w)
+                elif w > pd + 0.005:
+                    assert labels[i] == "period-2", (p, chain, w)

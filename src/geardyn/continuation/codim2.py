@@ -70,6 +70,10 @@ RESONANCES = {"r1": 1.0, "r2": -1.0, "r3": -0.5, "r4": 0.0}
 
 
 # -- test functions ----------------------------------------------------------------------------
+def _det_sign(M: np.ndarray) -> float:
+    return float(np.linalg.slogdet(M)[0])
+
+
 def signed_smallest(M: np.ndarray) -> float:
     """``sign(det M) sigma_min / sigma_max``: continuous, zero exactly where ``M`` is
     singular, changing sign with a simple real eigenvalue through zero."""
@@ -111,8 +115,33 @@ def _grazing_tests(sol, skip: str = "") -> dict[str, float]:
     return out
 
 
+#: tests of another boundary's matrix: along a curve only the sign of its determinant is
+#: kept (one LU); where it changes, the smooth :func:`signed_smallest` (an SVD) locates it
+MATRIX_TESTS = ("fold", "flip", "ns")
+
+
+def _matrix(prob: BoundaryProblem, pt: BranchPoint, name: str) -> np.ndarray:
+    fam = prob.family
+    A, W, p = prob.split(pt.A, pt.lam)
+    if name == "fold":
+        return fam.evaluate(A, W, p)[1]
+    if name == "flip":
+        return fam.flip_matrix(A, W, p)
+    C = second_compound(np.asarray(pt.stability.monodromy))
+    return C - np.eye(C.shape[0])
+
+
+def smooth_test(prob: BoundaryProblem, pt: BranchPoint, kind: str, name: str) -> float:
+    """A test of :func:`point_tests` as a smooth function with a simple zero (what the
+    secant search needs): :func:`signed_smallest` for the matrix tests."""
+    if name in MATRIX_TESTS:
+        return signed_smallest(_matrix(prob, pt, name))
+    return point_tests(prob, pt, kind)[name]
+
+
 def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, float]:
-    """Every test function of a point of a ``kind`` curve (memoised on its solution)."""
+    """Every test function of a point of a ``kind`` curve (memoised on its solution); for
+    :data:`MATRIX_TESTS` only the sign of the determinant."""
     sol = pt.solution
     memo = getattr(sol, "_memo", None)
     key = ("codim2-tests", kind)
@@ -126,7 +155,7 @@ def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, 
         out["cusp"] = float(sol.meta["quadratic"])
         out["isola"] = float(sol.meta["w_RW"])
     else:
-        out["fold"] = signed_smallest(fam.evaluate(A, W, p)[1])
+        out["fold"] = _det_sign(fam.evaluate(A, W, p)[1])
     if kind in ("fold", "period_doubling") and hasattr(fam, "exponent_jacobian"):
         info = prob.info(pt.A, pt.lam)
         H = (fam.exponent_jacobian(W, p) if kind == "fold"
@@ -134,7 +163,7 @@ def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, 
         v, w = info["v"], info["w"]
         out["bt"] = float(w @ (H @ v)) / (np.linalg.norm(w) * np.linalg.norm(v))
     if kind != "period_doubling":
-        out["flip"] = signed_smallest(fam.flip_matrix(A, W, p))
+        out["flip"] = _det_sign(fam.flip_matrix(A, W, p))
     stab = pt.stability
     if stab is not None:
         mu = np.asarray(stab.multipliers)
@@ -144,7 +173,7 @@ def point_tests(prob: BoundaryProblem, pt: BranchPoint, kind: str) -> dict[str, 
                 out[name] = k - target
         elif mu.size >= 4:
             C = second_compound(np.asarray(stab.monodromy))
-            out["ns"] = signed_smallest(C - np.eye(C.shape[0]))
+            out["ns"] = _det_sign(C - np.eye(C.shape[0]))
     out.update(_grazing_tests(sol, skip=prob.condition.detail if kind == "grazing" else ""))
     if memo is not None:
         memo[key] = out
@@ -182,8 +211,10 @@ def scan(cont, prob: BoundaryProblem, p: BranchPoint, q: BranchPoint, kind: str
             continue  # kappa passed these values as a real pair: no resonance
 
         def test(r: BranchPoint, name=name) -> float:
-            return point_tests(prob, r, kind)[name]
+            return smooth_test(prob, r, kind, name)
 
+        if name in MATRIX_TESTS:  # the determinant's sign changed: its smooth values
+            a, b = test(p), test(q)
         r, ok = events.locate(cont, p, q, test)
         src = r if r is not None else (p if abs(a) <= abs(b) else q)
         if r is None:
@@ -297,4 +328,4 @@ def deduplicate(points: list[Codim2Point], rtol: float = 1e-6) -> list[Codim2Poi
 
 
 __all__ = ["NAMES", "critical_pair", "deduplicate", "ends_curve", "isola_kind", "kappa",
-           "point_tests", "scan", "signed_smallest"]
+           "point_tests", "scan", "signed_smallest", "smooth_test"]

@@ -27,7 +27,7 @@ from geardyn.continuation.boundaries import (
 )
 from geardyn.continuation.driver import Continuation
 from geardyn.continuation.types import BranchPoint, ContinuationOptions
-from geardyn.errors import ConvergenceError, require
+from geardyn.errors import ConfigError, ConvergenceError, require
 from geardyn.status import Status
 
 
@@ -311,6 +311,29 @@ def trace_isola(
                   meta={"closed": closed, "start": start, "p": p}, status=status)
 
 
+def onto_boundary(family, kind: str, A: np.ndarray, W: float, p: float, detail: str = "",
+                  p_scale: float = 1.0) -> BranchPoint | None:
+    """The point of the boundary ``kind`` at the parameter value ``p`` nearest ``(A, W)``
+    (Newton on ``[R; g] = 0`` at fixed ``p``), or ``None`` when it does not converge: where a
+    special point of a branch (a period doubling located by the multipliers, say) sits on
+    the boundary's own condition."""
+    prob = BoundaryProblem(family, condition(kind, detail), p_scale)
+    lam = p / p_scale
+    Y = np.concatenate([np.asarray(A, dtype=float).ravel(), [float(W)]])
+    try:
+        prob.initialize(Y, lam)
+    except (ConfigError, np.linalg.LinAlgError):
+        return None
+    opts = ContinuationOptions(lam_min=lam - 1.0, lam_max=lam + 1.0, tol=1e-10,
+                               locate_events=False)
+    cont = Continuation(prob, Y, lam, opts, stability=None, n_dof=family.n_dof)
+    y, it, ok, _ = cont.correct(np.concatenate([Y, [lam]]), np.zeros(Y.size + 1),
+                                fixed_lam=True)
+    if not ok:
+        return None
+    return cont._make_point(y, np.zeros_like(y), it, 0.0, cont.last_residual)
+
+
 def crossings(family, curve: BoundaryCurve, p: float) -> list[BranchPoint]:
     """The points of ``curve`` at the parameter value ``p``: every pair of consecutive
     points that brackets ``p``, interpolated and corrected at fixed ``p`` on the boundary
@@ -337,4 +360,5 @@ def crossings(family, curve: BoundaryCurve, p: float) -> list[BranchPoint]:
     return out
 
 
-__all__ = ["boundary_options", "continue_boundary", "crossings", "start_point", "trace_isola"]
+__all__ = ["boundary_options", "continue_boundary", "crossings", "onto_boundary", "start_point",
+           "trace_isola"]

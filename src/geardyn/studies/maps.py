@@ -56,18 +56,39 @@ NAMES = {"param": "param", "start": "start", "stop": "stop", "omega_from": "omeg
          "starts": "starts", "integrator": "integrator", "max_points": "max_points"}
 
 
-def _hb_family(problem: Any, param: str) -> Any:
-    """The harmonic-balance family of ``problem`` over ``param``."""
+def _hb_family(problem: Any, param: str, p_range: tuple[float, float] | None = None) -> Any:
+    """The harmonic-balance family of ``problem`` over ``param`` (systems built by
+    :func:`~geardyn.studies.parameters.builder`; for a gear parameter the system is affine in,
+    interpolated over ``p_range``: :func:`~geardyn.studies.parameters.affine_builder`)."""
     from geardyn.continuation.family import HBFamily
-    from geardyn.studies.parameters import builder
+    from geardyn.studies.parameters import affine_builder, builder
 
     hbo = problem.hb_options()
-    return HBFamily(builder(problem, param), problem.basis(), hbo.method, hbo.aft_samples)
+    build = builder(problem, param)
+    if problem.gear is not None and p_range is not None:
+        pair = problem.gear.pair
+
+        def check(v: float) -> None:  # the gear field's own rule, as the exact build
+            variant_check(pair, param, v)
 
 
-#: solver name -> family builder ``(problem, param) -> family`` (a shooting family plugs in
-#: here: one entry)
-SOLVERS: dict[str, Callable[[Any, str], Any]] = {"hb": _hb_family}
+        build = affine_builder(build, *p_range, check=check) or build
+    return HBFamily(build, problem.basis(), hbo.method, hbo.aft_samples)
+
+
+def variant_check(pair: Any, name: str, value: float) -> None:
+    """Raise the :class:`ConfigError` the gear pair gives for ``name = value`` (its field
+    rule: the other fields are the pair's, validated)."""
+    from geardyn.model.params import _check
+    from geardyn.studies.parameters import _typed
+
+    key = name.removeprefix("gear.")
+    _check(key, _typed(key, value))
+
+
+#: solver name -> family builder ``(problem, param, parameter range) -> family`` (a shooting
+#: family plugs in here: one entry)
+SOLVERS: dict[str, Callable[..., Any]] = {"hb": _hb_family}
 #: solvers announced but not in this build
 PLANNED_SOLVERS = {"shooting": "the shooting solver is not available yet (it lands from "
                                "another branch); use --solver hb"}
@@ -575,10 +596,14 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     """Start branches at the start values, a boundary curve from every special point that
     is not on a traced curve yet (into ``result``)."""
     from geardyn.continuation.frc import default_options, frequency_response
-    from geardyn.continuation.twoparameter import boundary_options, continue_boundary
+    from geardyn.continuation.twoparameter import (
+        boundary_options,
+        continue_boundary,
+        onto_boundary,
+    )
     from geardyn.studies.parameters import variant
 
-    family = SOLVERS[o.solver](problem, o.param)
+    family = SOLVERS[o.solver](problem, o.param, (o.start, o.stop))
     hbo, basis = problem.hb_options(), problem.basis()
     lo, hi = sorted((o.start, o.stop))
     fmaps: dict[float, Any] = {}
@@ -594,7 +619,9 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     for p_s in o.start_values():
         system, fmap = variant(problem, {o.param: p_s})
         W_lo, W_hi = sorted((fmap.base(o.omega_from), fmap.base(o.omega_to)))
-        window = (W_lo - 0.25 * (W_hi - W_lo), W_hi + 0.25 * (W_hi - W_lo))
+        # curves are followed a quarter of the window beyond it (a boundary that leaves and
+        # comes back is kept whole), never below half its lowest frequency
+        window = (max(W_lo - 0.25 * (W_hi - W_lo), 0.5 * W_lo), W_hi + 0.25 * (W_hi - W_lo))
         if status is not None:
             status(f"branch at {o.param} = {p_s:.6g}")
         try:
@@ -611,25 +638,38 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
         for sp in branch.special_points:
             if sp.kind not in o.curves or sp.solution is None:
                 continue
-            if _on_traced(family, result.curves, sp, p_s):
+            where = f"{sp.kind} at omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}"
+            # the special point corrected onto its boundary's own condition (a period doubling
+            # located by the multipliers sits within the HB truncation error of it)
+            start = onto_boundary(family, sp.kind, sp.solution.coefficients.ravel(),
+                                  sp.solution.omega, p_s, sp.detail, hi - lo)
+            if start is None:
+                result.notes.append(f"{where}: not continued (no point of its boundary "
+                                    f"nearby)")
+                continue
+            if _on_traced(family, result.curves, sp.kind, sp.detail, start, p_s):
                 continue
             cid = f"{sp.kind}-{count.get(sp.kind, 0) + 1}"
             if status is not None:
                 status(f"{cid} from omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}")
             opts = boundary_options(lo, hi, hi - lo, max_points=o.max_points)
+            t0 = time.perf_counter()
             try:
-                curve = continue_boundary(family, sp.kind, sp.solution.coefficients.ravel(),
-                                          sp.solution.omega, p_s, (lo, hi), detail=sp.detail,
-                                          options=opts, W_range=window)
+                curve = continue_boundary(family, sp.kind, start.A[:-1], start.A[-1], p_s,
+                                          (lo, hi), detail=sp.detail, options=opts,
+                                          W_range=window)
             except (ConvergenceError, NumericalError, ArithmeticError) as exc:
-                result.notes.append(f"{sp.kind} at omega = {fmap.omega(sp.lam):.6g}, "
-                                    f"{o.param} = {p_s:.6g}: not continued ({exc})")
+                result.notes.append(f"{where}: not continued ({exc})")
+                continue
+            if len(curve.points) < 2:
+                result.notes.append(f"{where}: not continued ({'; '.join(curve.stop_reasons)})")
                 continue
             count[sp.kind] = count.get(sp.kind, 0) + 1
             omega = np.array([fmap_at(float(p)).omega(float(W))
                               for W, p in zip(curve.W, curve.p, strict=True)])
             source = {"kind": sp.kind, "omega": fmap.omega(sp.lam), o.param: p_s,
-                      "located": sp.located, "detail": sp.detail}
+                      "located": sp.located, "detail": sp.detail,
+                      "seconds": time.perf_counter() - t0}
             result.curves.append(TracedCurve(cid, curve, omega, source))
             for c in curve.codim2:
                 result.codim2.append({
@@ -639,19 +679,18 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
                     "amplitude": c.amplitude, "detail": c.detail})
 
 
-def _on_traced(family: Any, traced: list[TracedCurve], sp: Any, p: float) -> bool:
-    """Whether the special point ``sp`` of the branch at ``p`` lies on a traced curve of its
-    kind (the curves are corrected at ``p``; a period-doubling point located by the
-    multipliers lies within the HB truncation error of the curve's Hill-type condition)."""
+def _on_traced(family: Any, traced: list[TracedCurve], kind: str, detail: str, start: Any,
+               p: float) -> bool:
+    """Whether ``start`` (a point of the boundary ``kind`` at ``p``) lies on a traced curve
+    of its kind (the curves corrected at ``p``)."""
     from geardyn.continuation.twoparameter import crossings
 
-    tol = 1e-4 if sp.kind == "period_doubling" else 1e-6
-    W = sp.solution.omega
+    W = float(start.A[-1])
     for t in traced:
-        if t.curve.kind != sp.kind or t.curve.detail != sp.detail:
+        if t.curve.kind != kind or t.curve.detail != detail:
             continue
         for x in crossings(family, t.curve, p):
-            if abs(x.A[-1] - W) <= tol * max(1.0, abs(W)):
+            if abs(x.A[-1] - W) <= 1e-7 * max(1.0, abs(W)):
                 return True
     return False
 

@@ -311,6 +311,114 @@ def _patcher(system: System, path: tuple):
     return None
 
 
+def _leaves(system: System) -> tuple[tuple, Any]:
+    """``(structure, numbers)`` of a system: what must match, and every number in order."""
+    import numpy as np
+
+    nums = [np.ravel(system.damping), np.ravel(system.stiffness)]
+    shape: list = [system.mass.tobytes(), system.labels, system.damping.shape]
+    for e in system.backlash:
+        nums += [e.coordinate, e.load, [e.stiffness, e.half_gap]]
+        nums += [[t.cos, t.sin] for t in e.offset + e.stiffness_variation]
+        shape.append((e.coordinate.size, tuple(t.harmonic for t in e.offset),
+                      tuple(t.harmonic for t in e.stiffness_variation)))
+    nums += [[f.cos, f.sin] for f in system.forcing]
+    shape.append(tuple((f.harmonic, f.dof, f.omega_power) for f in system.forcing))
+    return tuple(shape), np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in nums])
+
+
+def _rebuilder(template: System, moving: Any):
+    """``numbers -> System``: the system of ``template``'s structure with the numbers of
+    :func:`_leaves`. Only the parts whose numbers move with the parameter (``moving``, per
+    number) are rebuilt, and those validate themselves (an element's half gap >= 0, ...);
+    damping and stiffness keep their shapes (System's only rule for them), the mass and
+    every other part are the template's (validated)."""
+    import dataclasses
+
+    import numpy as np
+
+    from geardyn.model.system import Backlash, Forcing, TrigTerm
+
+    n = template.n_dof
+    parts: list[tuple[str, int, slice]] = []  # (what, index, slice of the numbers)
+    k = 0
+    for name in ("damping", "stiffness"):
+        parts.append((name, 0, slice(k, k + n * n)))
+        k += n * n
+    for i, e in enumerate(template.backlash):
+        m = 2 * n + 2 + 2 * len(e.offset + e.stiffness_variation)
+        parts.append(("backlash", i, slice(k, k + m)))
+        k += m
+    for i, _ in enumerate(template.forcing):
+        parts.append(("forcing", i, slice(k, k + 2)))
+        k += 2
+    live = [(what, i, sl) for what, i, sl in parts if np.any(moving[sl])]
+    fields = [f.name for f in dataclasses.fields(template)]
+
+    def element(e, v):
+        terms = [TrigTerm(t.harmonic, float(v[2 * n + 2 + 2 * j]), float(v[2 * n + 3 + 2 * j]))
+                 for j, t in enumerate(e.offset + e.stiffness_variation)]
+        return Backlash(v[:n].copy(), v[n:2 * n].copy(), float(v[2 * n]), float(v[2 * n + 1]),
+                        tuple(terms[len(e.offset):]), tuple(terms[:len(e.offset)]))
+
+    def rebuild(x: Any) -> System:
+        changes: dict[str, Any] = {}
+        elements, forcing = list(template.backlash), list(template.forcing)
+        for what, i, sl in live:
+            v = x[sl]
+            if what in ("damping", "stiffness"):
+                a = v.reshape(n, n).copy()
+                a.setflags(write=False)
+                changes[what] = a
+            elif what == "backlash":
+                elements[i] = element(template.backlash[i], v)
+                changes["backlash"] = elements
+            else:
+                f = template.forcing[i]
+                forcing[i] = Forcing(f.harmonic, float(v[0]), float(v[1]), dof=f.dof,
+                                     omega_power=f.omega_power)
+                changes["forcing"] = forcing
+        new = object.__new__(type(template))
+        for name in fields:
+            value = changes.get(name, getattr(template, name))
+            object.__setattr__(new, name, tuple(value) if isinstance(value, list) else value)
+        return new
+
+    return rebuild
+
+
+def affine_builder(build, p_a: float, p_b: float, check=None):
+    """``build`` as a linear interpolation between ``build(p_a)`` and ``build(p_b)``, when
+    the system is affine in the parameter: the same structure and, at a third value, every
+    number on the line to round-off (``c0``, ``e0``, ``f0``, ``Tdm``, ``b`` of a gear pair; not
+    ``km``, ``J1``, ``z1``). One interpolation then replaces a nondimensionalisation and a
+    validation per value (a continuation in two parameters builds the system at two new
+    values per corrector iteration); the systems differ from ``build``'s by round-off.
+    ``check(p)`` validates the value (the parameter's own rule: the interpolation would take
+    any); the mass must not depend on the parameter. ``None`` when not affine."""
+    import numpy as np
+
+    if p_a == p_b:
+        return None
+    sa, sb = build(p_a), build(p_b)
+    p_c = p_a + 0.371 * (p_b - p_a)
+    (ka, xa), (kb, xb), (kc, xc) = _leaves(sa), _leaves(sb), _leaves(build(p_c))
+    if not ka == kb == kc:
+        return None
+    slope = (xb - xa) / (p_b - p_a)
+    if np.max(np.abs(xa + (p_c - p_a) * slope - xc) - 1e-12 * (1.0 + np.abs(xc))) > 0:
+        return None
+
+    rebuild = _rebuilder(sa, slope != 0.0)
+
+    def interpolated(p: float) -> System:
+        if check is not None:
+            check(p)
+        return rebuild(xa + (float(p) - p_a) * slope)
+
+    return interpolated
+
+
 def unit_of(problem: Any, name: str) -> str:
     """The unit of parameter ``name`` (``dimensionless`` for omega and key paths)."""
     if problem.gear is not None and is_gear_parameter(name):
@@ -320,5 +428,5 @@ def unit_of(problem: Any, name: str) -> str:
     return "dimensionless"
 
 
-__all__ = ["GearParameter", "SystemParameter", "builder", "is_gear_parameter", "parameter",
-           "unit_of", "variant"]
+__all__ = ["GearParameter", "SystemParameter", "affine_builder", "builder",
+           "is_gear_parameter", "parameter", "unit_of", "variant"]
