@@ -304,3 +304,47 @@ def test_period_doubling_curve_separates_period_one_from_period_two():
                     assert labels[i] == "period-1", (p, chain, w)
                 elif w > pd + 0.005:
                     assert labels[i] == "period-2", (p, chain, w)
+
+
+def test_isola_birth_is_a_small_closed_branch_on_its_side_only():
+    """The preloaded impact oscillator: a fold curve turns in the forcing where an isola is
+    born (definite reduced Hessian). Just past it, the branch through the fold curve's
+    point is a small closed curve, growing as the square root of the distance (the
+    quadratic normal form), that the frequency continuation from the end of the range does
+    not meet; before it the fold curve has no point there. (A little further, at the
+    isola_merge point, the isola joins the branch.)"""
+    from geardyn.continuation.frc import frequency_response
+    from geardyn.continuation.twoparameter import trace_isola
+
+    problem = loads_config(PRELOAD)
+    key = "system.forcing[2].cos"
+    result = g.studies.map(problem, key, 0.05, 0.4, 0.3, 1.2, grid=None, curves=["fold"])
+    birth = [c for c in result.codim2 if c["kind"] == "isola"]
+    assert len(birth) == 1 and birth[0]["located"]
+    c = birth[0]
+    side = 1.0 if "p >" in c["detail"] else -1.0
+    curve = next(t.curve for t in result.curves if t.id == c["curve"])
+    fam = _hb_family(problem, key)
+    extents = []
+    for d in (1e-4, 9e-4):
+        p = c[key] + side * d
+        near = [q for q in crossings(fam, curve, p) if abs(q.A[-1] - c["W"]) < 0.05]
+        assert near
+        iso = trace_isola(fam, near[0].A[:-1], near[0].A[-1], p, (0.3, 1.2))
+        assert iso.meta["closed"]
+        extents.append(np.ptp(iso.lam))
+        main = frequency_response(fam.system(p), 1.2, 0.3, BASIS_OF(problem), stability=False)
+        for q in iso.points[::5]:
+            # no point of the branch from the end comes near the isola's points
+            dist = min(np.hypot(b.lam - q.lam, b.solution.amplitude() - q.solution.amplitude())
+                       for b in main.points)
+            assert dist > 1e-3
+    assert 2.4 < extents[1] / extents[0] < 3.6  # sqrt(9) = 3
+    merge = [m for m in result.codim2 if m["kind"] == "isola_merge" and m["curve"] == c["curve"]]
+    assert merge and abs(merge[0][key] - c[key]) > 9e-4  # the isola is still detached
+    before = c[key] - side * 3e-4
+    assert not [q for q in crossings(fam, curve, before) if abs(q.A[-1] - c["W"]) < 0.02]
+
+
+def BASIS_OF(problem):  # noqa: N802 - a helper of the test above
+    return problem.basis()
