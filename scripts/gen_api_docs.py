@@ -37,8 +37,13 @@ test suite checks that this file matches the code). The guide is `docs/guide.md`
 """
 
 
+#: where a module was imported from (a repr like ``<module 'x' from '/path/x.py'>``): the
+#: reference must not depend on the checkout it was generated in
+_MODULE_PATH = re.compile(r" from '[^']*'")
+
+
 def _clean(text: str) -> str:
-    return _ADDRESS.sub("", text)
+    return _MODULE_PATH.sub("", _ADDRESS.sub("", text))
 
 
 def public_modules() -> list[str]:

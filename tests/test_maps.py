@@ -218,7 +218,8 @@ def test_map_writes_the_contract_files(map_run):
 def test_map_resumes_from_its_chunks_and_replots_the_same_png(map_run, capsys):
     d, argv = map_run
     out = d / "out"
-    before = {n: (out / n).read_bytes() for n in ("map.csv", "curves.csv", "map.png")}
+    before = {n: (out / n).read_bytes() for n in ("map.csv", "curves.csv", "map.png",
+                                                  "points.json")}
     assert main(argv) == 0
     manifest = json.loads((out / "run.json").read_text())
     assert manifest["computed_chunks"] == 0 and manifest["resumed_chunks"] > 0
@@ -226,6 +227,19 @@ def test_map_resumes_from_its_chunks_and_replots_the_same_png(map_run, capsys):
         assert (out / name).read_bytes() == data, name
     assert main(["plot", str(out)]) == 0
     assert (out / "map.png").read_bytes() == before["map.png"]
+
+
+def test_command_files_are_the_library_results(map_run, tmp_path):
+    d, _ = map_run
+    result = g.studies.map(loads_config(SPRING), FORCE, 0.05, 0.4, 0.8, 1.5, grid=(6, 3),
+                           curves=["fold", "grazing"],
+                           settings=RecordSettings(transient=100, record=20))
+    result.write(tmp_path / "lib")
+    for name in ("curves.csv", "map.csv"):
+        assert (tmp_path / "lib" / name).read_bytes() == (d / "out" / name).read_bytes()
+    lib = json.loads((tmp_path / "lib" / "points.json").read_text())
+    cli = json.loads((d / "out" / "points.json").read_text())
+    assert lib["points"] == cli["points"]
 
 
 @pytest.mark.parametrize("extra, needle", [
@@ -283,6 +297,16 @@ def test_gear_map_curves_in_rotational_frequency(tmp_path):
     points = json.loads((out / "points.json").read_text())
     assert any(p["kind"] == "isola_merge" and 2.7 < p["c0"] < 2.9 for p in points["points"])
     assert "c0 [dimensionless]" == points["plot"]["y_label"]
+
+
+def test_map_result_traces_the_isola_at_a_parameter_value():
+    result = g.studies.map("paper", "c0", 2.0, 3.0, 0.2, 0.45, grid=None, curves=["fold"],
+                           starts=1)
+    merge = next(p for p in result.codim2 if p["kind"] == "isola_merge")
+    branches = result.isolas(merge["curve"], 2.9)
+    assert branches and any(b.meta["closed"] for b in branches)
+    with pytest.raises(g.ConfigError, match="not a fold curve"):
+        result.isolas("grazing-9", 2.9)
 
 
 def test_period_doubling_curve_separates_period_one_from_period_two():

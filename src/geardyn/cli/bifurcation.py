@@ -78,7 +78,8 @@ def add_executor_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", metavar="ADDR",
                    help="run on a Dask cluster, e.g. tcp://HOST:8786 (instead of --jobs)")
     g.add_argument("--chunk-size", metavar="C", type=common.positive_int,
-                   help="values (bifurcation, fresh mode) or grid rows (basins) per task "
+                   help="values (bifurcation, fresh mode), grid rows (basins) or omegas (map) "
+                   "per task "
                    "(default: about 0.3 s of work, at least 16 tasks)")
     g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")

@@ -106,7 +106,8 @@ def options(args: argparse.Namespace) -> Any:
                       parse_curves(args.curves), args.solver.strip(), args.starts,
                       integrator=args.integrator.strip(),
                       settings=bif.record_settings(args),
-                      classify=bif.classify_options(args), max_points=args.max_points)
+                      classify=bif.classify_options(args), max_points=args.max_points,
+                      omegas_per_chunk=args.chunk_size)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -127,27 +128,22 @@ def run(args: argparse.Namespace) -> int:
 def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
              figures: Any) -> int:
     from geardyn.studies.maps import map as regime_map
-    from geardyn.sweeps.progress import Progress
     from geardyn.sweeps.store import ChunkStore
 
     store = ChunkStore(out.path, out.fingerprint) if o.grid is not None else None
-    total = 0
-    if o.grid is not None:
-        from geardyn.studies.chart import ChartPlan
-
-        total = ChartPlan(problem, o.param, o.omegas(), o.values(), o.settings, o.classify,
-                          o.chains, o.integrator).n_chunks()
+    total = o.chart_plan(problem).n_chunks() if o.grid is not None else 0
     ticker = bif.ManifestTicker(out, total)
     with out.guard():
         out.update(executor=ex.describe(), chunks={"dir": "chunks", "done": 0, "total": total})
-        with bif.numerical(f"map in {o.param}"), common.live_status("map curves") as live, \
-                Progress(max(total, 1), f"map chart {o.param}", enabled=args.progress) as bar:
+        with bif.numerical(f"map in {o.param}"):
+            # a status line while the curves are traced, then the chart's bar (on a terminal)
             result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
                                 grid=o.grid, curves=o.curves, solver=o.solver,
                                 starts=o.starts, integrator=o.integrator,
                                 settings=o.settings, classify_options=o.classify,
-                                max_points=o.max_points, executor=ex, store=store,
-                                progress=bar, on_chunk=ticker, status=live.update,
+                                max_points=o.max_points,
+                                omegas_per_chunk=o.omegas_per_chunk, executor=ex, store=store,
+                                progress=args.progress, on_chunk=ticker,
                                 names=OPTION_NAMES)
         if result.status.value in ("interrupted", "lost"):
             return bif.stopped(out, result)
@@ -157,7 +153,8 @@ def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
                      computed_chunks=ticker.computed, resumed_chunks=total - ticker.computed,
                      status_detail=result.message, notes=result.notes,
                      timing={**common.timing(result.compute_s), "curves_s": result.curves_s,
-                             "chart_s": result.chart_s})
+                             "chart_s": result.chart_s,
+                             "per_curve_s": {t.id: t.seconds for t in result.curves}})
     for line in result.summary():
         print(line)
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")

@@ -120,6 +120,8 @@ class MapOptions:
     settings: RecordSettings = field(default_factory=RecordSettings)
     classify: ClassifyOptions = field(default_factory=ClassifyOptions)
     max_points: int = 600
+    #: omegas per chart chunk (``None``: from the problem, about 0.3 s of work each)
+    omegas_per_chunk: int | None = None
 
     def identity(self) -> dict[str, Any]:
         return {"param": self.param, "from": self.start, "to": self.stop,
@@ -127,7 +129,15 @@ class MapOptions:
                 "grid": list(self.grid) if self.grid else None, "curves": list(self.curves),
                 "solver": self.solver, "starts": self.starts, "chains": list(self.chains),
                 "integrator": self.integrator, "settings": self.settings.as_dict(),
-                "classify": self.classify.as_dict(), "max_points": self.max_points}
+                "classify": self.classify.as_dict(), "max_points": self.max_points,
+                "omegas_per_chunk": self.omegas_per_chunk}
+
+    def chart_plan(self, problem: Any) -> Any:
+        """The :class:`~geardyn.studies.chart.ChartPlan` of the grid."""
+        from geardyn.studies.chart import ChartPlan
+
+        return ChartPlan(problem, self.param, self.omegas(), self.values(), self.settings,
+                         self.classify, self.chains, self.integrator, self.omegas_per_chunk)
 
     def start_values(self) -> list[float]:
         """The parameter values of the start branches: ``starts`` interior points."""
@@ -226,6 +236,7 @@ class TracedCurve:
     curve: Any  # BoundaryCurve
     omega: np.ndarray
     source: dict
+    seconds: float = 0.0  # computation time of the curve (run.json, not the result files)
 
 
 @dataclass
@@ -314,6 +325,28 @@ class MapResult(Outcome):
     def _provenance(self) -> dict[str, Any]:
         return {"parameters": self.problem.parameters(),
                 "solver": self.problem.solver_settings(), "options": self.options.identity()}
+
+    def isolas(self, curve: str, value: float) -> list[Any]:
+        """The branches at ``param = value`` through the points of fold curve ``curve`` (an
+        id of :attr:`curves`) there: frequency continuations both ways over the map's
+        frequency window, each stopped when it closes on itself
+        (:func:`geardyn.continuation.twoparameter.trace_isola`; ``branch.meta["closed"]``
+        says whether it is a closed curve). Where the branch from the ends of the window
+        misses a fold curve's point, this finds the isola it lies on."""
+        from geardyn.continuation.twoparameter import crossings, trace_isola
+        from geardyn.studies.parameters import variant
+
+        t = next((t for t in self.curves if t.id == curve), None)
+        if t is None or t.curve.kind != "fold":
+            folds = ", ".join(c.id for c in self.curves if c.curve.kind == "fold") or "none"
+            raise ConfigError(f"curve: {curve!r} is not a fold curve of this map (fold "
+                              f"curves: {folds})")
+        o = self.options
+        family = SOLVERS[o.solver](self.problem, o.param, (o.start, o.stop))
+        fmap = variant(self.problem, {o.param: value})[1]
+        window = sorted((fmap.base(o.omega_from), fmap.base(o.omega_to)))
+        return [trace_isola(family, q.A[:-1], q.A[-1], value, window)
+                for q in crossings(family, t.curve, value)]
 
     # -- figure ------------------------------------------------------------------------------
     def plot_settings(self) -> dict[str, Any]:
@@ -489,13 +522,14 @@ class MapResult(Outcome):
 # -- the study ----------------------------------------------------------------------------------
 
 
-def map(problem: Any, param: str, start: float, stop: float, omega_from: float,  # noqa: A001
+def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
         omega_to: float, *, grid: tuple[int, int] | None = (40, 20),
         curves: Sequence[str] = KINDS, solver: str = "hb", starts: int = 3,
         chains: Sequence[str] = CHAINS, integrator: str = "newmark",
         settings: RecordSettings | None = None,
         classify_options: ClassifyOptions | None = None, max_points: int = 600,
-        jobs: int | None = 1, scheduler: str | None = None, client: Any = None,
+        omegas_per_chunk: int | None = None, jobs: int | None = 1,
+        scheduler: str | None = None, client: Any = None,
         executor: Any = None, out: str | Path | None = None, store: Any = None,
         progress: Any = False, on_chunk: Any = None, status: Callable[[str], None] | None = None,
         names: dict[str, str] | None = None) -> MapResult:
@@ -506,14 +540,16 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float, 
     :class:`~geardyn.System` or preset name. ``grid = (N, M)`` (``None``: the curves only);
     ``curves``: kinds among fold, period_doubling (pd), neimark_sacker (ns), grazing;
     ``solver``: ``hb`` (``shooting`` is announced, not available yet); ``chains``, ``settings``,
-    ``classify_options``, ``integrator``: the chart (:class:`~geardyn.studies.chart.ChartPlan`).
+    ``classify_options``, ``integrator``, ``omegas_per_chunk``: the chart
+    (:class:`~geardyn.studies.chart.ChartPlan`).
     Executors: ``jobs`` local processes (``1``: this process; ``None``: every core), a Dask
     ``scheduler`` or ``client``, or an ``executor``. ``out``: a folder whose ``chunks/`` keeps
     the chart's finished chunks (a rerun resumes), or an explicit chunk ``store``.
-    ``progress``: ``True`` for a bar on a terminal (or a
-    :class:`~geardyn.sweeps.progress.Progress`); ``status(text)`` is told what the curve
-    stage is doing. Bad input raises :class:`~geardyn.errors.ConfigError`; Ctrl-C / SIGTERM
-    return what finished (status ``interrupted``).
+    ``progress``: ``True`` for a status line (curves) then a bar (chart) on a terminal,
+    ``None`` for them when stderr is a terminal (or a
+    :class:`~geardyn.sweeps.progress.Progress` for the chart); ``status(text)`` is told
+    what the curve stage is doing. Bad input raises :class:`~geardyn.errors.ConfigError`;
+    Ctrl-C / SIGTERM return what finished (status ``interrupted``).
     """
     from geardyn.io.config import as_problem
 
@@ -523,12 +559,25 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float, 
                    float(omega_to), None if grid is None else tuple(int(k) for k in grid),
                    curves, str(solver), int(starts), tuple(chains), str(integrator),
                    settings or RecordSettings(), classify_options or ClassifyOptions(),
-                   int(max_points))
+                   int(max_points), omegas_per_chunk)
     check_options(problem, o, names)
+    from geardyn.sweeps.progress import LiveStatus, Progress
+
     result = MapResult(problem, o, [], [])
     t0 = time.perf_counter()
+    # the two stages show one display each, one after the other (rich allows one at once)
+    live = LiveStatus("map curves", enabled=(None if progress is None else
+                                              bool(progress) and not isinstance(progress,
+                                                                                Progress)))
+
+    def report(text: str) -> None:
+        live.update(text)
+        if status is not None:
+            status(text)
+
     try:
-        _trace_boundaries(problem, o, result, status)
+        with live:
+            _trace_boundaries(problem, o, result, report)
     except BaseException as exc:
         cause = exc if isinstance(exc, KeyboardInterrupt) else interrupt_cause(exc)
         if cause is None:
@@ -567,12 +616,11 @@ regime_map = map
 
 def _chart(problem: Any, o: MapOptions, *, jobs, scheduler, client, executor, out, store,
            progress, on_chunk) -> Any:
-    from geardyn.studies.chart import ChartPlan, run_chart
+    from geardyn.studies.chart import run_chart
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.progress import Progress
 
-    plan = ChartPlan(problem, o.param, o.omegas(), o.values(), o.settings, o.classify,
-                     o.chains, o.integrator)
+    plan = o.chart_plan(problem)
     if out is not None and store is None:
         from geardyn.io.store import fingerprint
         from geardyn.sweeps.store import ChunkStore
@@ -668,9 +716,9 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
             omega = np.array([fmap_at(float(p)).omega(float(W))
                               for W, p in zip(curve.W, curve.p, strict=True)])
             source = {"kind": sp.kind, "omega": fmap.omega(sp.lam), o.param: p_s,
-                      "located": sp.located, "detail": sp.detail,
-                      "seconds": time.perf_counter() - t0}
-            result.curves.append(TracedCurve(cid, curve, omega, source))
+                      "located": sp.located, "detail": sp.detail}
+            result.curves.append(TracedCurve(cid, curve, omega, source,
+                                             time.perf_counter() - t0))
             for c in curve.codim2:
                 result.codim2.append({
                     "kind": c.kind, "omega": float(fmap_at(c.p).omega(c.W)), o.param: c.p,
