@@ -1,7 +1,8 @@
 """Two-parameter maps: the cost of a fold curve across a decade of its parameter, and of a
 regime chart, with how the chart grows with the grid and with the workers.
 
-Usage: ``python benchmarks/bench_maps.py [--grids 5,10,20] [--full] [--repeats R] [--json]``
+Usage: ``python benchmarks/bench_maps.py [--grids 5,10,20] [--full] [--repeats R] [--quick]
+[--json]``
 
 Fold curves (medians of ``--repeats`` runs, kernels compiled first; each the whole
 two-parameter continuation from a located fold of a frequency branch, both ways over the
@@ -18,7 +19,8 @@ the same problem over its frequency window: the ratio says what the second param
 Regime charts: the paper preset over ``omega`` in [0.1, 0.6] and ``c0`` in [0.05, 3], 300 +
 100 base periods per cell (Lyapunov exponent on), 3 chains, Newmark (the exact event-driven
 integrator the issue's 60 s target assumes is not in this build), on 1 and 2 local workers,
-for the grids ``--grids`` (N x N); the cost per cell and the extrapolation to 100 x 100.
+for the grids ``--grids`` (N x N); the cost per cell and the extrapolation to 100 x 100
+(``run_chart`` directly: the map's curve stage is not part of these rows).
 ``--full`` also runs the 100 x 100 chart on every core. The machine's load average is
 printed: other processes on the cores slow every row.
 """
@@ -157,8 +159,11 @@ def main() -> None:
     ap.add_argument("--grids", default="5,10,20", help="chart sizes N (N x N), comma separated")
     ap.add_argument("--full", action="store_true", help="also the 100 x 100 chart, every core")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per fold curve")
+    ap.add_argument("--quick", action="store_true", help="grids 5 only, one timed run")
     ap.add_argument("--json", action="store_true", help="also print one JSON line")
     args = ap.parse_args()
+    if args.quick:
+        args.grids, args.repeats, args.full = "5", 1, False
     print(header("bench_maps"))
     res: dict = {"bench": "maps", "load_before": load_average()}
     with pinned_blas():

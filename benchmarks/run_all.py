@@ -54,6 +54,7 @@ BENCHES = (
      ["--steps-per-period", "19968", "--values", "100"], 900),
     ("steps_convergence", "../scripts/steps_convergence.py", True, True, [], 900),
     ("toolbox", "bench_toolbox.py", False, False, [], 1800),
+    ("maps", "bench_maps.py", True, True, [], 1800),
 )
 
 PINNED_ENV = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
