@@ -230,16 +230,32 @@ def test_map_resumes_from_its_chunks_and_replots_the_same_png(map_run, capsys):
 
 
 def test_command_files_are_the_library_results(map_run, tmp_path):
+    """The command is one library call: the same curves, points and cells (the command runs
+    the NumPy kernels for small bases, the library the compiled ones: the same numbers to
+    round-off)."""
     d, _ = map_run
     result = g.studies.map(loads_config(SPRING), FORCE, 0.05, 0.4, 0.8, 1.5, grid=(6, 3),
                            curves=["fold", "grazing"],
                            settings=RecordSettings(transient=100, record=20))
     result.write(tmp_path / "lib")
-    for name in ("curves.csv", "map.csv"):
-        assert (tmp_path / "lib" / name).read_bytes() == (d / "out" / name).read_bytes()
-    lib = json.loads((tmp_path / "lib" / "points.json").read_text())
-    cli = json.loads((d / "out" / "points.json").read_text())
-    assert lib["points"] == cli["points"]
+    for name, text in (("curves.csv", ("curve", "kind", "detail", "point")),
+                       ("map.csv", ("chain", "motion", "period", "impact", "flank"))):
+        lib, cli = read_csv(tmp_path / "lib" / name), read_csv(d / "out" / name)
+        assert list(lib) == list(cli) and len(lib["omega"]) == len(cli["omega"])
+        for col in lib:
+            if col in text:
+                assert lib[col] == cli[col], (name, col)
+            elif col != "error":
+                np.testing.assert_allclose(np.array(lib[col], dtype=float),
+                                           np.array(cli[col], dtype=float), rtol=1e-7,
+                                           atol=1e-10, err_msg=f"{name} {col}")
+    lib = json.loads((tmp_path / "lib" / "points.json").read_text())["points"]
+    cli = json.loads((d / "out" / "points.json").read_text())["points"]
+    assert [(p["kind"], p["status"], p["curve"]) for p in lib] == \
+        [(p["kind"], p["status"], p["curve"]) for p in cli]
+    for a, b in zip(lib, cli, strict=True):
+        assert a["omega"] == pytest.approx(b["omega"], rel=1e-7)
+        assert a[FORCE] == pytest.approx(b[FORCE], rel=1e-7)
 
 
 @pytest.mark.parametrize("extra, needle", [
