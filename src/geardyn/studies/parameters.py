@@ -214,6 +214,211 @@ def variant(problem: Any, values: Mapping[str, float], *, linear: bool = False
     return (system.with_half_gaps(0.0) if linear else system), IDENTITY
 
 
+def builder(problem: Any, name: str, fixed: Mapping[str, float] | None = None, *,
+            linear: bool = False):
+    """``value -> System``: what ``variant(problem, {**fixed, name: value}, linear=linear)[0]``
+    gives, built fast for
+    the many values a continuation in ``name`` visits. A gear pair is rebuilt from its
+    fields; a key path of a generic system that names a number of the system (an entry of
+    ``mass``/``damping``/``stiffness``, of a backlash element's ``coordinate``/``load``, its
+    ``stiffness``/``half_gap``, an ``offset``/``stiffness_variation`` or ``forcing`` term's
+    ``cos``/``sin``) is written into the resolved system directly (the number the config
+    resolution would put there; the system validates it), any other path resolves the
+    config (the validated route, 1 ms a value)."""
+    fixed = dict(fixed or {})
+
+    def slow(value: float) -> System:
+        return variant(problem, {**fixed, name: value}, linear=linear)[0]
+
+    if problem.gear is not None or not name.startswith("system."):
+        return slow
+    from geardyn.io.config import _parse_path
+
+    path = _parse_path(name, f"--param {name}")[1:]
+    patch = _patcher(variant(problem, fixed, linear=linear)[0], path)
+    if patch is None or (linear and path[0] == "backlash"):
+        return slow  # (b = 0 is imposed after the values: patch nothing it would undo)
+    return patch
+
+
+def _patcher(system: System, path: tuple):
+    """``value -> System`` writing ``value`` at ``path`` (0-based indices) of ``system``, or
+    ``None`` when the path is not one :func:`builder` knows."""
+    import dataclasses
+
+    import numpy as np
+
+    def entry(array, index):
+        def put(value):
+            a = np.array(array, dtype=float)
+            a[index] = float(value)
+            a.setflags(write=False)
+            return a
+        return put
+
+    def with_(**changes):
+        # the validated system with fields replaced by values validated on their own (a
+        # Forcing or Backlash validates itself; a damping or stiffness entry changes no
+        # shape, the only rule System checks for them): System's own checks (symmetric,
+        # positive definite mass, ...) need not run again for every value
+        new = object.__new__(type(system))
+        for f in dataclasses.fields(system):
+            object.__setattr__(new, f.name, changes.get(f.name, getattr(system, f.name)))
+        return new
+
+    head = path[0] if path else None
+    try:
+        if head == "mass" and len(path) == 3:
+            put = entry(system.mass, (path[1], path[2]))
+            return lambda v: dataclasses.replace(system, mass=put(v))
+        if head in ("damping", "stiffness") and len(path) == 3:
+            put = entry(getattr(system, head), (path[1], path[2]))
+            return lambda v: with_(**{head: put(v)})
+        if head == "forcing" and len(path) == 3 and path[2] in ("cos", "sin"):
+            f = system.forcing[path[1]]
+
+            def forcing(v):
+                terms = list(system.forcing)
+                terms[path[1]] = dataclasses.replace(f, **{path[2]: float(v)})
+                return with_(forcing=tuple(terms))
+            return forcing
+        if head == "backlash" and len(path) >= 3:
+            e = system.backlash[path[1]]
+            field_ = path[2]
+            if field_ in ("stiffness", "half_gap") and len(path) == 3:
+                new = lambda v: dataclasses.replace(e, **{field_: float(v)})  # noqa: E731
+            elif field_ in ("coordinate", "load") and len(path) == 4:
+                put = entry(getattr(e, field_), path[3])
+                new = lambda v: dataclasses.replace(e, **{field_: put(v)})  # noqa: E731
+            elif (field_ in ("offset", "stiffness_variation") and len(path) == 5
+                  and path[4] in ("cos", "sin")):
+                t = getattr(e, field_)[path[3]]
+
+                def new(v):
+                    terms = list(getattr(e, field_))
+                    terms[path[3]] = dataclasses.replace(t, **{path[4]: float(v)})
+                    return dataclasses.replace(e, **{field_: tuple(terms)})
+            else:
+                return None
+
+            def element(v):
+                elements = list(system.backlash)
+                elements[path[1]] = new(v)
+                return with_(backlash=tuple(elements))
+            return element
+    except (IndexError, TypeError):
+        return None
+    return None
+
+
+def _leaves(system: System) -> tuple[tuple, Any]:
+    """``(structure, numbers)`` of a system: what must match, and every number in order."""
+    import numpy as np
+
+    nums = [np.ravel(system.damping), np.ravel(system.stiffness)]
+    shape: list = [system.mass.tobytes(), system.labels, system.damping.shape]
+    for e in system.backlash:
+        nums += [e.coordinate, e.load, [e.stiffness, e.half_gap]]
+        nums += [[t.cos, t.sin] for t in e.offset + e.stiffness_variation]
+        shape.append((e.coordinate.size, tuple(t.harmonic for t in e.offset),
+                      tuple(t.harmonic for t in e.stiffness_variation)))
+    nums += [[f.cos, f.sin] for f in system.forcing]
+    shape.append(tuple((f.harmonic, f.dof, f.omega_power) for f in system.forcing))
+    return tuple(shape), np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in nums])
+
+
+def _rebuilder(template: System, moving: Any):
+    """``numbers -> System``: the system of ``template``'s structure with the numbers of
+    :func:`_leaves`. Only the parts whose numbers move with the parameter (``moving``, per
+    number) are rebuilt, and those validate themselves (an element's half gap >= 0, ...);
+    damping and stiffness keep their shapes (System's only rule for them), the mass and
+    every other part are the template's (validated)."""
+    import dataclasses
+
+    import numpy as np
+
+    from geardyn.model.system import Backlash, Forcing, TrigTerm
+
+    n = template.n_dof
+    parts: list[tuple[str, int, slice]] = []  # (what, index, slice of the numbers)
+    k = 0
+    for name in ("damping", "stiffness"):
+        parts.append((name, 0, slice(k, k + n * n)))
+        k += n * n
+    for i, e in enumerate(template.backlash):
+        m = 2 * n + 2 + 2 * len(e.offset + e.stiffness_variation)
+        parts.append(("backlash", i, slice(k, k + m)))
+        k += m
+    for i, _ in enumerate(template.forcing):
+        parts.append(("forcing", i, slice(k, k + 2)))
+        k += 2
+    live = [(what, i, sl) for what, i, sl in parts if np.any(moving[sl])]
+    fields = [f.name for f in dataclasses.fields(template)]
+
+    def element(e, v):
+        terms = [TrigTerm(t.harmonic, float(v[2 * n + 2 + 2 * j]), float(v[2 * n + 3 + 2 * j]))
+                 for j, t in enumerate(e.offset + e.stiffness_variation)]
+        return Backlash(v[:n].copy(), v[n:2 * n].copy(), float(v[2 * n]), float(v[2 * n + 1]),
+                        tuple(terms[len(e.offset):]), tuple(terms[:len(e.offset)]))
+
+    def rebuild(x: Any) -> System:
+        changes: dict[str, Any] = {}
+        elements, forcing = list(template.backlash), list(template.forcing)
+        for what, i, sl in live:
+            v = x[sl]
+            if what in ("damping", "stiffness"):
+                a = v.reshape(n, n).copy()
+                a.setflags(write=False)
+                changes[what] = a
+            elif what == "backlash":
+                elements[i] = element(template.backlash[i], v)
+                changes["backlash"] = elements
+            else:
+                f = template.forcing[i]
+                forcing[i] = Forcing(f.harmonic, float(v[0]), float(v[1]), dof=f.dof,
+                                     omega_power=f.omega_power)
+                changes["forcing"] = forcing
+        new = object.__new__(type(template))
+        for name in fields:
+            value = changes.get(name, getattr(template, name))
+            object.__setattr__(new, name, tuple(value) if isinstance(value, list) else value)
+        return new
+
+    return rebuild
+
+
+def affine_builder(build, p_a: float, p_b: float, check=None):
+    """``build`` as a linear interpolation between ``build(p_a)`` and ``build(p_b)``, when
+    the system is affine in the parameter: the same structure and, at a third value, every
+    number on the line to round-off (``c0``, ``e0``, ``f0``, ``Tdm``, ``b`` of a gear pair; not
+    ``km``, ``J1``, ``z1``). One interpolation then replaces a nondimensionalisation and a
+    validation per value (a continuation in two parameters builds the system at two new
+    values per corrector iteration); the systems differ from ``build``'s by round-off.
+    ``check(p)`` validates the value (the parameter's own rule: the interpolation would take
+    any); the mass must not depend on the parameter. ``None`` when not affine."""
+    import numpy as np
+
+    if p_a == p_b:
+        return None
+    sa, sb = build(p_a), build(p_b)
+    p_c = p_a + 0.371 * (p_b - p_a)
+    (ka, xa), (kb, xb), (kc, xc) = _leaves(sa), _leaves(sb), _leaves(build(p_c))
+    if not ka == kb == kc:
+        return None
+    slope = (xb - xa) / (p_b - p_a)
+    if np.max(np.abs(xa + (p_c - p_a) * slope - xc) - 1e-12 * (1.0 + np.abs(xc))) > 0:
+        return None
+
+    rebuild = _rebuilder(sa, slope != 0.0)
+
+    def interpolated(p: float) -> System:
+        if check is not None:
+            check(p)
+        return rebuild(xa + (float(p) - p_a) * slope)
+
+    return interpolated
+
+
 def unit_of(problem: Any, name: str) -> str:
     """The unit of parameter ``name`` (``dimensionless`` for omega and key paths)."""
     if problem.gear is not None and is_gear_parameter(name):
@@ -223,5 +428,5 @@ def unit_of(problem: Any, name: str) -> str:
     return "dimensionless"
 
 
-__all__ = ["GearParameter", "SystemParameter", "is_gear_parameter", "parameter", "unit_of",
-           "variant"]
+__all__ = ["GearParameter", "SystemParameter", "affine_builder", "builder",
+           "is_gear_parameter", "parameter", "unit_of", "variant"]
