@@ -185,7 +185,8 @@ def test_newton_converges_quadratically(case):
 
 def test_nonconvergence_raises_with_residual():
     system = oscillator(zeta=0.01, b=1.0, f0=0.0, f1=5.0)
-    opts = g.HBOptions(max_iterations=1, homotopy=False)
+    # no fallback: one Newton iteration from the static state cannot converge here
+    opts = g.HBOptions(max_iterations=1, homotopy=False, shooting_start=False)
     with pytest.raises(g.ConvergenceError) as err:
         g.solve_periodic(system, 1.0, 10, options=opts)
     assert err.value.residual > 0

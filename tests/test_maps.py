@@ -264,7 +264,7 @@ def test_command_files_are_the_library_results(map_run, tmp_path):
     (["--curves", "fold,cusp"], "--curves"),
     (["--solver", "shooting"], "--solver shooting: the shooting solver is not available yet"),
     (["--solver", "collocation"], "--solver"),
-    (["--integrator", "exact"], "--integrator exact"),
+    (["--integrator", "rk4"], "--integrator"),
     (["--omega-to", "0.8"], "--omega-to"),
     (["--to", "0.05"], "--to"),
 ])

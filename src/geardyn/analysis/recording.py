@@ -12,15 +12,34 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from geardyn.analysis.poincare import record_attractor
+from geardyn.analysis.poincare import record_attractor, record_attractor_exact
 from geardyn.errors import ConfigError
 
 #: integrator name -> recorder
-RECORDERS: dict[str, Callable[..., Any]] = {"newmark": record_attractor}
+RECORDERS: dict[str, Callable[..., Any]] = {"newmark": record_attractor,
+                                            "exact": record_attractor_exact}
 
 #: integrators announced but not in this build, with what to say about them
-PLANNED = {"exact": "the exact event-driven integrator is not available yet (it lands from "
-                    "another branch); use --integrator newmark"}
+PLANNED: dict[str, str] = {}
+
+
+def default_integrator(system: Any) -> str:
+    """``exact`` when every element stiffness is time-invariant (the exact event-driven flow
+    applies: no step error), else ``newmark``: a rule of the problem, never of the machine."""
+    from geardyn.integrate.exact import applies
+
+    return "exact" if applies(system) else "newmark"
+
+
+def check_integrator(name: str, system: Any, option: str = "--integrator") -> str:
+    """``name`` if it names a recorder that applies to ``system``, else a one-line
+    :class:`ConfigError` (the choices, or why exact does not apply)."""
+    recorder(name)
+    if name == "exact":
+        from geardyn.integrate.exact import require_time_invariant
+
+        require_time_invariant(system, f"{option} exact", f"{option} newmark")
+    return name
 
 
 def register(name: str, recorder: Callable[..., Any]) -> None:
@@ -38,4 +57,5 @@ def recorder(name: str) -> Callable[..., Any]:
     raise ConfigError(f"--integrator: one of {', '.join(sorted(RECORDERS))} (got {name!r})")
 
 
-__all__ = ["PLANNED", "RECORDERS", "recorder", "register"]
+__all__ = ["PLANNED", "RECORDERS", "check_integrator", "default_integrator", "recorder",
+           "register"]

@@ -110,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
     plan = BasinPlan(system, W, tuple(np.linspace(*x_range, nx)),
                      tuple(np.linspace(*v_range, nv)), dof=dof,
                      settings=record_settings(args), classify=classify_options(args),
-                     match_tol=args.match_tol, rows_per_chunk=args.chunk_size)
+                     match_tol=args.match_tol, rows_per_chunk=args.chunk_size,
+                     integrator=args.integrator)
     identity = {"basins": plan.identity(), "omega": omega, "hb": not args.no_hb,
                 "preset": problem.preset, "problem": problem.document}
     ex = executor(args)

@@ -58,6 +58,10 @@ def add_record_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--samples-per-period", metavar="M", type=common.positive_int,
                    help="waveform samples per base period for the spectrum (default: power "
                    "of two >= 4 (H + 1), at least 32; H the highest excitation harmonic)")
+    g.add_argument("--integrator", choices=("exact", "newmark"),
+                   help="time integrator of each attractor's recording: exact (event-driven "
+                   "matrix exponentials, no step error; the default whenever every element "
+                   "stiffness is time-invariant) or newmark (compiled, any stiffness)")
     g.add_argument("--no-lyapunov", action="store_true",
                    help="skip the tangent dynamics (about 20%% faster; without the exponent "
                    "non-periodic motion is reported as quasi-periodic)")
@@ -246,7 +250,8 @@ def run(args: argparse.Namespace) -> int:
             raise common.UsageError(f"--param {name}={v:g}: gives a base frequency W = {W!r}")
     plan = SweepPlan(spec, values, mode=args.mode, runs=args.runs, seed=args.seed,
                      spread=args.spread, settings=record_settings(args),
-                     classify=classify_options(args), values_per_chunk=args.chunk_size)
+                     classify=classify_options(args), values_per_chunk=args.chunk_size,
+                     integrator=args.integrator)
     identity = {"sweep": plan.identity(), "preset": problem.preset, "problem": problem.document}
     ex = executor(args)
     with closing(ex):

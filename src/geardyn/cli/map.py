@@ -89,8 +89,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    "the start points (count; default 3)")
     s.add_argument("--max-points", metavar="N", type=common.positive_int, default=600,
                    help="bound on the points of a boundary curve, each way (default 600)")
-    s.add_argument("--integrator", default="newmark", metavar="NAME",
-                   help="time integrator of the chart (default newmark)")
     bif.add_record_options(parser)
     bif.add_executor_options(parser)
     common.add_problem_options(parser)
@@ -104,18 +102,18 @@ def options(args: argparse.Namespace) -> Any:
     return MapOptions(args.param.strip(), args.start, args.stop, args.omega_from,
                       args.omega_to, None if args.no_grid else args.grid,
                       parse_curves(args.curves), args.solver.strip(), args.starts,
-                      integrator=args.integrator.strip(),
+                      integrator=args.integrator,
                       settings=bif.record_settings(args),
                       classify=bif.classify_options(args), max_points=args.max_points,
                       omegas_per_chunk=args.chunk_size)
 
 
 def run(args: argparse.Namespace) -> int:
-    from geardyn.studies.maps import check_options
+    from geardyn.studies.maps import check_options, resolve_options
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=True)
-    o = options(args)
+    o = resolve_options(problem, options(args))
     check_options(problem, o, OPTION_NAMES)  # before the output folder is touched
     identity = {"map": o.identity(), "preset": problem.preset, "problem": problem.document}
     ex = bif.executor(args)

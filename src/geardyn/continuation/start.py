@@ -51,6 +51,37 @@ def excitation_homotopy(system: System, basis: HarmonicBasis, omega: float, A0: 
                         f"converged (excitation homotopy, {len(points)} steps)", Status.SUCCESS)
 
 
+#: Transients (orbit periods from the static state) tried in turn for a stable orbit: the
+#: flow needs a few hundred periods where weakly damped unstable orbits lie near the static
+#: state, and an exact period costs microseconds.
+ATTRACTOR_TRANSIENTS = (1, 16, 128, 512)
+
+
+def _attracting_orbit(system: System, omega: float, periods: int):
+    """The exact orbit a cold start begins from: the first stable one the flow from the
+    static state reaches after one of :data:`ATTRACTOR_TRANSIENTS`, else the first converged
+    one (unstable), else ``None``. Shooting converges to unstable orbits too, and a cold
+    start that lands on one where an attractor coexists surprises every user who compares
+    it with a simulation."""
+    from geardyn.shooting import shoot
+    from geardyn.shooting.newton import ShootingOptions
+
+    first = None
+    for transient in ATTRACTOR_TRANSIENTS:
+        try:
+            orbit = shoot(system, omega, periods=periods, raise_on_failure=False,
+                          options=ShootingOptions(transient_periods=transient,
+                                                  max_transient_periods=transient))
+        except (ArithmeticError, NumericalError):
+            continue
+        if not orbit.converged:
+            continue
+        if orbit.stable:
+            return orbit
+        first = first or orbit
+    return first
+
+
 def shooting_start(system: System, basis: HarmonicBasis, omega: float, A0: np.ndarray,
                    options: HBOptions) -> NewtonResult | None:
     """Newton from the exact periodic orbit (:func:`geardyn.shoot` from the static state) in
@@ -58,15 +89,11 @@ def shooting_start(system: System, basis: HarmonicBasis, omega: float, A0: np.nd
     would take hundreds of continuation steps. ``None`` when the exact method does not apply
     (a time-varying element stiffness) or shooting does not converge."""
     from geardyn.integrate.exact import applies
-    from geardyn.shooting import shoot
 
     if not applies(system):
         return None
-    try:
-        orbit = shoot(system, omega, periods=basis.subharmonic, raise_on_failure=False)
-    except (ArithmeticError, NumericalError):
-        return None
-    if not orbit.converged:
+    orbit = _attracting_orbit(system, omega, basis.subharmonic)
+    if orbit is None:
         return None
     problem = HBProblem(system, basis, method=options.method, aft_samples=options.aft_samples)
     A = newton.resize_coefficients(orbit, system.n_dof, basis).ravel()

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from geardyn.analysis.classify import ClassifyOptions, Motion, classify, motion_scale
-from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
+from geardyn.analysis.poincare import RecordSettings, steps_and_samples
 from geardyn.errors import NumericalError, require
 from geardyn.model.system import System
 from geardyn.status import Outcome, Status
@@ -71,10 +71,16 @@ class BasinPlan:
     cloud_tol: float = 0.1
     rows_per_chunk: int | None = None
     x_eq: tuple[float, ...] | None = None
+    #: ``exact`` or ``newmark`` (default: exact whenever the stiffness is time-invariant)
+    integrator: str | None = None
 
     def __post_init__(self) -> None:
+        from geardyn.analysis.recording import check_integrator, default_integrator
         from geardyn.integrate import static_equilibrium
 
+        if self.integrator is None:
+            object.__setattr__(self, "integrator", default_integrator(self.system))
+        check_integrator(self.integrator, self.system)
         require(math.isfinite(self.W) and self.W > 0, "omega", "a finite number > 0", self.W)
         for name in ("x_values", "v_values"):
             vals = tuple(float(v) for v in getattr(self, name))
@@ -115,7 +121,7 @@ class BasinPlan:
             "W": self.W, "dof": self.dof, "x_values": list(self.x_values),
             "v_values": list(self.v_values), "x_eq": list(self.x_eq or ()),
             "settings": self.settings.as_dict(), "classify": self.classify.as_dict(),
-            "rows_per_chunk": self.rows_per_chunk,
+            "rows_per_chunk": self.rows_per_chunk, "integrator": self.integrator,
         })
 
     def initial(self, row: int, col: int) -> tuple[np.ndarray, np.ndarray]:
@@ -159,13 +165,15 @@ class Cell:
 
 def compute_rows(chunk: BasinChunk) -> list[Cell]:
     """The task function: every cell of the chunk's rows (runs in a worker)."""
+    from geardyn.analysis.recording import recorder
+
     plan = chunk.plan
     out = []
     for j in chunk.rows:
         for i in range(len(plan.x_values)):
             x0, v0 = plan.initial(j, i)
             try:
-                rec = record_attractor(plan.system, plan.W, x0, v0, plan.settings)
+                rec = recorder(plan.integrator)(plan.system, plan.W, x0, v0, plan.settings)
             except NumericalError as exc:  # say which cell of the grid failed
                 raise NumericalError(
                     f"basin cell row {j + 1}, column {i + 1} (x{plan.dof + 1}(0) = "

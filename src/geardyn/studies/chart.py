@@ -35,6 +35,7 @@ import numpy as np
 
 from geardyn.analysis.classify import ClassifyOptions, Motion, classify
 from geardyn.analysis.poincare import RecordSettings, steps_and_samples
+from geardyn.analysis.recording import check_integrator, default_integrator
 from geardyn.errors import IntegrationError, require
 
 CHAINS = ("static", "up", "down")
@@ -52,7 +53,8 @@ class ChartPlan:
     parameter (SI units) or a config key path; ``omegas`` (user frequency: ``w1/w0`` of a
     gear pair, ``W`` of a generic system) and ``values`` (of ``param``) span the grid;
     ``chains`` a subset of :data:`CHAINS`; ``integrator`` a name of
-    :data:`geardyn.analysis.recording.RECORDERS`.
+    :data:`geardyn.analysis.recording.RECORDERS` (default
+    :func:`~geardyn.analysis.recording.default_integrator` of the first value's system).
     """
 
     problem: Any
@@ -62,7 +64,7 @@ class ChartPlan:
     settings: RecordSettings = field(default_factory=RecordSettings)
     classify: ClassifyOptions = field(default_factory=ClassifyOptions)
     chains: tuple[str, ...] = CHAINS
-    integrator: str = "newmark"
+    integrator: str | None = None
     omegas_per_chunk: int | None = None
 
     def __post_init__(self) -> None:
@@ -74,6 +76,10 @@ class ChartPlan:
                 self.values)
         require(len(self.chains) >= 1 and all(c in CHAINS for c in self.chains), "chains",
                 f"a subset of {', '.join(CHAINS)}", self.chains)
+        system = self.system(0)[0]
+        if self.integrator is None:
+            object.__setattr__(self, "integrator", default_integrator(system))
+        check_integrator(self.integrator, system)
         if self.omegas_per_chunk is None:
             object.__setattr__(self, "omegas_per_chunk", default_chunking(self))
         require(isinstance(self.omegas_per_chunk, int) and self.omegas_per_chunk >= 1,

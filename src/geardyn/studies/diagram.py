@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from geardyn.analysis.classify import MOTIONS, ClassifyOptions, Motion, classify
-from geardyn.analysis.poincare import RecordSettings, record_attractor, steps_and_samples
+from geardyn.analysis.poincare import RecordSettings, steps_and_samples
 from geardyn.errors import ConfigError, NumericalError, require
 from geardyn.model.system import System
 from geardyn.status import Outcome, Status
@@ -104,8 +104,10 @@ class PointResult:
 
 def compute_point(system: System, W: float, x0: np.ndarray, v0: np.ndarray, index: int,
                   value: float, run: int, settings: RecordSettings,
-                  options: ClassifyOptions) -> PointResult:
-    rec = record_attractor(system, W, x0, v0, settings)
+                  options: ClassifyOptions, integrator: str = "newmark") -> PointResult:
+    from geardyn.analysis.recording import recorder
+
+    rec = recorder(integrator)(system, W, x0, v0, settings)
     x, v = rec.final_state
     return PointResult(index=index, value=float(value), run=run, W=float(W),
                        q=rec.poincare_q.copy(), dq=rec.poincare_dq.copy(), x_final=x,
@@ -124,7 +126,10 @@ class SweepPlan:
     initial conditions per value (``fresh``) or chains (``up``/``down``); ``seed``,
     ``spread``: the initial spread (:func:`initial_state`); ``values_per_chunk``: chunking of
     ``fresh`` sweeps (default :func:`default_chunking`; ``up``/``down`` use one value per
-    chunk). Executors and progress display do not belong here: they do not change results.
+    chunk); ``integrator``: ``exact`` or ``newmark`` (default
+    :func:`geardyn.analysis.recording.default_integrator` of the first value's system:
+    exact whenever every element stiffness is time-invariant). Executors and progress
+    display do not belong here: they do not change results.
     """
 
     spec: GearParameter | SystemParameter
@@ -136,8 +141,11 @@ class SweepPlan:
     settings: RecordSettings = field(default_factory=RecordSettings)
     classify: ClassifyOptions = field(default_factory=ClassifyOptions)
     values_per_chunk: int | None = None
+    integrator: str | None = None
 
     def __post_init__(self) -> None:
+        from geardyn.analysis.recording import check_integrator, default_integrator
+
         vals = tuple(float(v) for v in self.values)
         require(len(vals) >= 1 and all(math.isfinite(v) for v in vals), "values",
                 "at least one finite number", self.values)
@@ -149,6 +157,10 @@ class SweepPlan:
                 and self.seed >= 0, "seed", "an integer >= 0", self.seed)
         require(math.isfinite(self.spread) and self.spread >= 0, "spread",
                 "a finite number >= 0", self.spread)
+        system = self.spec.build(vals[0])[0]
+        if self.integrator is None:
+            object.__setattr__(self, "integrator", default_integrator(system))
+        check_integrator(self.integrator, system)
         if self.values_per_chunk is None:
             object.__setattr__(self, "values_per_chunk", default_chunking(self))
         require(isinstance(self.values_per_chunk, int) and self.values_per_chunk >= 1,
@@ -162,7 +174,8 @@ class SweepPlan:
         return {"parameter": self.spec.identity(), "values": list(self.values),
                 "mode": self.mode, "runs": self.runs, "seed": self.seed, "spread": self.spread,
                 "settings": self.settings.as_dict(), "classify": self.classify.as_dict(),
-                "values_per_chunk": self.values_per_chunk if self.mode == "fresh" else 1}
+                "values_per_chunk": self.values_per_chunk if self.mode == "fresh" else 1,
+                "integrator": self.integrator}
 
     def chain_order(self) -> list[int]:
         """Value indices in sweep order: ascending (``up``) or descending (``down``) value."""
@@ -255,7 +268,7 @@ def compute_chunk(task: ChunkTask) -> list[PointResult]:
                 x0, v0 = initial_state(system, W, r, plan.seed, plan.spread)
             try:
                 out.append(compute_point(system, W, x0, v0, i, value, r, plan.settings,
-                                         plan.classify))
+                                         plan.classify, plan.integrator))
             except NumericalError as exc:  # say which point of the sweep failed
                 raise NumericalError(f"bifurcation point {plan.name} = {value:.6g} (run {r}, "
                                      f"from x0 = {np.asarray(x0).tolist()}): {exc}") from None

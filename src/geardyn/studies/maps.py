@@ -116,7 +116,9 @@ class MapOptions:
     solver: str = "hb"
     starts: int = 3
     chains: tuple[str, ...] = CHAINS
-    integrator: str = "newmark"
+    #: the chart's integrator (``None``: exact whenever the element stiffness is
+    #: time-invariant, else newmark; :func:`resolve_options` fills it in)
+    integrator: str | None = None
     settings: RecordSettings = field(default_factory=RecordSettings)
     classify: ClassifyOptions = field(default_factory=ClassifyOptions)
     max_points: int = 600
@@ -169,7 +171,6 @@ def parse_curves(text: str, name: str = "--curves") -> tuple[str, ...]:
 
 def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = None) -> None:
     """Reject inputs that cannot work, naming the input (``names``) and the rule."""
-    from geardyn.analysis.recording import recorder
     from geardyn.studies.parameters import is_gear_parameter, variant
 
     n = {**NAMES, **(names or {})}
@@ -210,7 +211,10 @@ def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = No
     if not (isinstance(o.max_points, int) and o.max_points >= 2):
         raise ConfigError(f"{n['max_points']}: must be an integer >= 2 (got {o.max_points!r})")
     if o.grid is not None:
-        recorder(o.integrator)
+        from geardyn.analysis.recording import check_integrator
+
+        check_integrator(o.integrator or "newmark", problem.system, n.get("integrator",
+                                                                          "integrator"))
     maps = []
     for v in (o.start, o.stop):
         try:
@@ -522,10 +526,21 @@ class MapResult(Outcome):
 # -- the study ----------------------------------------------------------------------------------
 
 
+def resolve_options(problem: Any, o: MapOptions) -> MapOptions:
+    """``o`` with its defaults that depend on the problem filled in (the integrator)."""
+    import dataclasses
+
+    from geardyn.analysis.recording import default_integrator
+
+    if o.integrator is None:
+        o = dataclasses.replace(o, integrator=default_integrator(problem.system))
+    return o
+
+
 def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
         omega_to: float, *, grid: tuple[int, int] | None = (40, 20),
         curves: Sequence[str] = KINDS, solver: str = "hb", starts: int = 3,
-        chains: Sequence[str] = CHAINS, integrator: str = "newmark",
+        chains: Sequence[str] = CHAINS, integrator: str | None = None,
         settings: RecordSettings | None = None,
         classify_options: ClassifyOptions | None = None, max_points: int = 600,
         omegas_per_chunk: int | None = None, jobs: int | None = 1,
@@ -541,7 +556,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     ``curves``: kinds among fold, period_doubling (pd), neimark_sacker (ns), grazing;
     ``solver``: ``hb`` (``shooting`` is announced, not available yet); ``chains``, ``settings``,
     ``classify_options``, ``integrator``, ``omegas_per_chunk``: the chart
-    (:class:`~geardyn.studies.chart.ChartPlan`).
+    (:class:`~geardyn.studies.chart.ChartPlan`; the integrator defaults to exact whenever the
+    element stiffness is time-invariant).
     Executors: ``jobs`` local processes (``1``: this process; ``None``: every core), a Dask
     ``scheduler`` or ``client``, or an ``executor``. ``out``: a folder whose ``chunks/`` keeps
     the chart's finished chunks (a rerun resumes), or an explicit chunk ``store``.
@@ -551,13 +567,15 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     what the curve stage is doing. Bad input raises :class:`~geardyn.errors.ConfigError`;
     Ctrl-C / SIGTERM return what finished (status ``interrupted``).
     """
+    from geardyn.analysis.recording import default_integrator
     from geardyn.io.config import as_problem
 
     problem = as_problem(problem)
     curves = tuple(parse_curves(",".join(curves), (names or {}).get("curves", "curves")))
     o = MapOptions(str(param).strip(), float(start), float(stop), float(omega_from),
                    float(omega_to), None if grid is None else tuple(int(k) for k in grid),
-                   curves, str(solver), int(starts), tuple(chains), str(integrator),
+                   curves, str(solver), int(starts), tuple(chains),
+                   integrator or default_integrator(problem.system),
                    settings or RecordSettings(), classify_options or ClassifyOptions(),
                    int(max_points), omegas_per_chunk)
     check_options(problem, o, names)
