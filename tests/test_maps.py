@@ -258,6 +258,20 @@ def test_command_files_are_the_library_results(map_run, tmp_path):
         assert a[FORCE] == pytest.approx(b[FORCE], rel=1e-7)
 
 
+def test_curves_none_is_the_chart_alone(map_run):
+    """``curves=()`` (``--curves none``): no start branch, no curve, the same cells as the
+    full map's chart on the same grid."""
+    d, _ = map_run
+    result = g.studies.map(loads_config(SPRING), FORCE, 0.05, 0.4, 0.8, 1.5, grid=(6, 3),
+                           curves=(), settings=RecordSettings(transient=100, record=20))
+    assert result.success and result.curves == [] and result.codim2 == []
+    cli = read_csv(d / "out" / "map.csv")
+    table = result.map_table()
+    assert table["motion"] == cli["motion"] and table["chain"] == cli["chain"]
+    np.testing.assert_allclose(np.array(table["amplitude"], dtype=float),
+                               np.array(cli["amplitude"], dtype=float), rtol=1e-7, atol=1e-10)
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--grid", "0x3"], "--grid"),
     (["--grid", "4"], "--grid"),
@@ -265,6 +279,7 @@ def test_command_files_are_the_library_results(map_run, tmp_path):
     (["--solver", "shooting"], "--solver shooting: the shooting solver is not available yet"),
     (["--solver", "collocation"], "--solver"),
     (["--integrator", "rk4"], "--integrator"),
+    (["--curves", "none", "--no-grid"], "--curves none: nothing to compute"),
     (["--omega-to", "0.8"], "--omega-to"),
     (["--to", "0.05"], "--to"),
 ])

@@ -13,12 +13,12 @@ NAME = "bifurcation"
 HELP = "Poincare bifurcation diagram against a parameter (parallel, resumable)"
 DESCRIPTION = """\
 Poincare bifurcation diagram (seed Figs. 5a, 6a, 7a): for each of --steps values of --param
-from --from to --to, integrate --transient base periods (Newmark), then record --record
-periods and sample q = x1 - x2 (gear pair; the first element's q = w . x of a [system]) and
-dq = dq/dtau once per base period T = 2 pi / W at tau = k T. Every (value, run) is classified
-as periodic (period n: the points form n clusters), quasi-periodic (largest Lyapunov exponent
-~ 0) or chaotic (positive exponent; from the tangent dynamics), with its impact regime and
-spectrum. Writes to --out DIR:
+from --from to --to, integrate --transient base periods (--integrator: exact where it applies,
+else Newmark), then record --record periods and sample q = x1 - x2 (gear pair; the first
+element's q = w . x of a [system]) and dq = dq/dtau once per base period T = 2 pi / W at
+tau = k T. Every (value, run) is classified as periodic (period n: the points form n
+clusters), quasi-periodic (largest Lyapunov exponent ~ 0) or chaotic (positive exponent;
+from the tangent dynamics), with its impact regime and spectrum. Writes to --out DIR:
   poincare.csv    param,run,q,dq: one row per Poincare point
   motion.csv      param,run,motion,period,lyapunov,impact,... per (value, run); lyapunov per
                   unit tau (lyapunov_per_period: per base period)

@@ -24,7 +24,8 @@ with its codimension-2 points located or bracketed: cusps (the jump vanishes), i
 and deaths, isolas joining a branch, strong resonances, fold-flip and grazing intersections.
 
 Regime chart (unless --no-grid): N omegas by M parameter values (--grid NxM), every cell
-integrated (--transient + --record base periods, Newmark) and classified as in 'geardyn
+integrated (--transient + --record base periods; --integrator: exact event-driven where the
+element stiffness is time-invariant, else Newmark) and classified as in 'geardyn
 bifurcation' (period-n, quasi-periodic, chaotic by the largest Lyapunov exponent, impact
 regime), in three chains: static (from the static equilibrium), up and down (the state
 carried over in omega), on --jobs local processes or a Dask cluster; rerunning the same
@@ -80,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the boundary curves only (no regime chart)")
     s.add_argument("--curves", metavar="LIST", default="fold,pd,ns,grazing",
                    help="boundary kinds to trace: fold, pd, ns, grazing (comma separated; "
-                   "default all)")
+                   "default all), or none (the regime chart alone)")
     s.add_argument("--solver", default="hb", metavar="hb|shooting",
                    help="periodic solver of the boundary curves (default hb; shooting: not "
                    "available yet)")

@@ -154,7 +154,10 @@ class MapOptions:
 
 
 def parse_curves(text: str, name: str = "--curves") -> tuple[str, ...]:
-    """``"fold,pd,ns,grazing"`` -> the boundary kinds (``ConfigError`` naming the option)."""
+    """``"fold,pd,ns,grazing"`` -> the boundary kinds (``ConfigError`` naming the option);
+    ``"none"`` -> no curves (the regime chart alone)."""
+    if text.strip().lower() == "none":
+        return ()
     out = []
     for item in (t.strip() for t in text.split(",")):
         if not item:
@@ -165,7 +168,7 @@ def parse_curves(text: str, name: str = "--curves") -> tuple[str, ...]:
         if kind not in out:
             out.append(kind)
     if not out:
-        raise ConfigError(f"{name}: name at least one of fold, pd, ns, grazing")
+        raise ConfigError(f"{name}: name at least one of fold, pd, ns, grazing, or none")
     return tuple(out)
 
 
@@ -198,6 +201,9 @@ def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = No
         if len(o.grid) != 2 or not all(isinstance(k, int) and k >= 1 for k in o.grid):
             raise ConfigError(f"{n['grid']}: must be NxM with integers N, M >= 1 (got "
                               f"{o.grid!r})")
+    if not o.curves and o.grid is None:
+        raise ConfigError(f"{n['curves']} none: nothing to compute without the regime chart "
+                          f"(name a boundary kind or give the grid)")
     for kind in o.curves:
         if kind not in KINDS:
             raise ConfigError(f"{n['curves']}: each one of fold, pd, ns, grazing (got {kind!r})")
@@ -571,7 +577,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     from geardyn.io.config import as_problem
 
     problem = as_problem(problem)
-    curves = tuple(parse_curves(",".join(curves), (names or {}).get("curves", "curves")))
+    curves = tuple(parse_curves(",".join(curves) if len(curves) else "none",
+                                (names or {}).get("curves", "curves")))
     o = MapOptions(str(param).strip(), float(start), float(stop), float(omega_from),
                    float(omega_to), None if grid is None else tuple(int(k) for k in grid),
                    curves, str(solver), int(starts), tuple(chains),
@@ -594,8 +601,9 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
             status(text)
 
     try:
-        with live:
-            _trace_boundaries(problem, o, result, report)
+        if o.curves:
+            with live:
+                _trace_boundaries(problem, o, result, report)
     except BaseException as exc:
         cause = exc if isinstance(exc, KeyboardInterrupt) else interrupt_cause(exc)
         if cause is None:
