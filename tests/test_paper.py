@@ -33,7 +33,7 @@ def test_every_stage_writes_its_figure_and_data(paper_dir):
         manifest = json.loads((out / stage.key / "run.json").read_text())
         assert manifest["status"] == "complete"
         data = {"compare": "compare.csv", "frc": "frc.csv", "bifurcation": "motion.csv",
-                "timing": "timing.csv", "sweep": "sweep.csv"}[stage.kind]
+                "map": "map.csv", "timing": "timing.csv", "sweep": "sweep.csv"}[stage.kind]
         assert (out / stage.key / data).is_file()
         nc = list((out / stage.key).glob("*.nc"))  # every stage has its dataset
         assert nc, stage.key
@@ -228,6 +228,79 @@ def test_regime_claim_grades():
     assert C.regime_claim("F", "p", "s", pieces, values, periodic).verdict == C.NOT
 
 
+def _write_csv(path, cols: dict[str, list]) -> None:
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        w.writerows(zip(*cols.values(), strict=True))
+
+
+def test_regime_map_claim_finds_the_line_where_the_sequence_holds(tmp_path):
+    """A chart whose line omega = 0.5 holds the seed's c0 sequence and whose other lines
+    are periodic: reproduced, along 0.5 only; without that line: not reproduced."""
+    from geardyn.paper.build import SEED_REGIMES
+
+    seed, pieces = SEED_REGIMES["c0"]
+    values = [0.2, 0.6, 1.2, 1.6, 2.4, 2.8]
+    seq = ["chaotic", "chaotic", "quasi-periodic", "quasi-periodic", "periodic", "periodic"]
+    cols = {k: [] for k in ("omega", "c0", "chain", "motion", "period")}
+    for w in (0.4, 0.5, 0.6):
+        for v, m in zip(values, seq, strict=True):
+            for chain in ("static", "up", "down"):
+                motion = m if w == 0.5 else "periodic"
+                cols["omega"].append(w)
+                cols["c0"].append(v)
+                cols["chain"].append(chain)
+                cols["motion"].append(motion)
+                cols["period"].append(1 if motion == "periodic" else "")
+    _write_csv(tmp_path / "map.csv", cols)
+    c = C.regime_map_claim("F", "c0", seed, pieces, tmp_path, 0.45)
+    assert c.verdict == C.REPRODUCED and "along omega = 0.5." in c.found
+    keep = [i for i, w in enumerate(cols["omega"]) if w != 0.5]
+    _write_csv(tmp_path / "map.csv", {k: [v[i] for i in keep] for k, v in cols.items()})
+    c = C.regime_map_claim("F", "c0", seed, pieces, tmp_path, 0.45)
+    assert c.verdict == C.NOT and "on no line" in c.found
+
+
+def test_fold_map_claim_reads_where_the_jumps_end(tmp_path):
+    """A U-shaped fold curve (two folds per line of constant c0) closing in a cusp at
+    c0 = 2.5: the jump vanishes there (reproduced); the same curve cut at the map's edge
+    (no cusp inside): the folds persist (not reproduced, none fewer at the end)."""
+    def write(top: float, name: str = "c0") -> None:
+        ps = [0.2 + (top - 0.2) * k / 40 for k in range(41)]
+        left = [(0.3 - 0.04 * (p - 0.2) / (top - 0.2), p) for p in ps]
+        right = [(0.4 - 0.06 * (p - 0.2) / (top - 0.2), p) for p in ps]
+        pts = left + right[::-1] if top < 5 else left
+        cols = {"curve": ["fold-1"] * len(pts), "kind": ["fold"] * len(pts),
+                "omega": [w for w, _ in pts], name: [p for _, p in pts],
+                "point": list(range(len(pts)))}
+        if top >= 5:  # two separate fold curves reaching the edge
+            cols2 = {"curve": ["fold-2"] * 41, "kind": ["fold"] * 41,
+                     "omega": [w for w, _ in right], name: [p for _, p in right],
+                     "point": list(range(41))}
+            cols = {k: cols[k] + cols2[k] for k in cols}
+        _write_csv(tmp_path / "curves.csv", cols)
+        cusp = [{"kind": "cusp", "omega": 0.27, name: top, "status": "located",
+                 "curve": "fold-1"}] if top < 5 else []
+        (tmp_path / "points.json").write_text(json.dumps({"points": cusp, "options": {
+            "from": 0.2, "to": 5.0, "omega_from": 0.1, "omega_to": 0.6}}))
+
+    write(2.5)
+    c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
+    assert c.verdict == C.REPRODUCED, c.found
+    assert "c0 = 0.5: 2, c0 = 1: 2, c0 = 2: 2" in c.found
+    assert "vanishes at c0 = 2.5" in c.found and "the cusp at 2.5" in c.found
+    write(5.0)
+    c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
+    assert c.verdict == C.NOT and "persist" in c.found, c.found
+    # read as e0 (the seed: the jumps vanish downward) the cusp is on the wrong side
+    write(2.5, "e0")
+    c = C.fold_map_claim("F", "e0", tmp_path, (0.5, 1.0, 2.0))
+    assert c.verdict == C.NOT and "persist" in c.found, c.found
+
+
 def test_family_claim_direction_matters():
     def fam(peaks, widths):
         out = []
@@ -279,6 +352,12 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
             assert args.family == ((fam[0], list(fam[1])) if fam else None)
             assert args.max_step == c.get("max_step")
             assert (args.solver or "hb") == c.get("solver", "hb")
+        elif stage.kind == "map":
+            assert (args.param, args.start, args.stop, args.omega_from, args.omega_to) == (
+                c["param"], c["start"], c["stop"], c["omega_from"], c["omega_to"])
+            assert args.grid == tuple(c["grid"]) and args.curves == c["curves"]
+            assert (args.transient, args.record, args.jobs) == (c["transient"], c["record"],
+                                                                c.get("jobs"))
         else:
             assert (args.param, args.start, args.stop, args.steps) == (
                 c["param"], c["start"], c["stop"], c["steps"])

@@ -27,12 +27,21 @@ FRC_FROM, FRC_TO = 0.1, 0.6
 FIG3_OMEGA = 0.3
 FAMILIES = {"c0": (0.5, 1.0, 2.0), "e0": (0.1, 0.3, 0.5), "f0": (0.5, 1.0, 2.0)}
 BIF_RANGES = {"c0": (0.05, 3.0), "e0": (0.02, 1.5), "f0": (0.0, 4.0)}
+#: the fold maps behind Figs. 5(b), 6(b): preset paper at f0 = 0 (the families' setting),
+#: omega over the curves' range, the parameter past the families on the side where the seed
+#: says the jumps go away (c0 up, e0 down)
+FOLD_MAPS = {"c0": (0.2, 5.0), "e0": (0.05, 1.0)}
+#: the regime charts behind Figs. 5(a)-7(a): the diagrams' setting (torque fluctuation f0 =
+#: BIF_F0 for c0 and e0) over a band of omega around BIF_OMEGA; f0 from 0.1 (at f0 = 0 the
+#: base period changes, so a chart cannot cross it)
+REGIME_MAPS = {"c0": (0.05, 3.0), "e0": (0.02, 1.5), "f0": (0.1, 4.0)}
+MAP_OMEGA = (0.3, 0.6)
 
 
 @dataclass(frozen=True)
 class Stage:
     """One study run into ``DIR/key``: ``kind`` names the study (compare | frc | bifurcation
-    | timing | sweep), ``call`` its inputs (``preset``, ``sets`` and the study's keywords) and
+    | map | timing | sweep), ``call`` its inputs (``preset``, ``sets`` and the study's keywords) and
     ``argv`` the equivalent ``geardyn`` command line (what the report shows and ``run.json``
     records; a test checks that the two agree)."""
 
@@ -41,7 +50,7 @@ class Stage:
     caption: str
     argv: tuple[str, ...]
     png: str
-    kind: str  # compare | frc | bifurcation | timing | sweep
+    kind: str  # compare | frc | bifurcation | map | timing | sweep
     extra: dict[str, Any] = field(default_factory=dict)
     call: dict[str, Any] = field(default_factory=dict)
 
@@ -77,6 +86,21 @@ class PaperSettings:
         """Largest arclength step of the Fig. 7(b) shooting curves (state and W share the
         arclength; the default range/60 crawls through the wiggles)."""
         return 0.05
+
+    @property
+    def fold_map_grid(self) -> tuple[int, int]:
+        """Omegas x values of the regime chart under the fold curves (f0 = 0: cheap cells)."""
+        return (8, 4) if self.quick else (20, 10)
+
+    @property
+    def regime_map_grid(self) -> tuple[int, int]:
+        """Omegas x values of the charts of Figs. 5(a)-7(a) (f0 > 0: a base period is 20
+        mesh periods)."""
+        return (5, 4) if self.quick else (13, 12)
+
+    @property
+    def map_curves(self) -> str:
+        return "fold" if self.quick else "fold,grazing"
 
     @property
     def timing_target(self) -> float:
@@ -158,6 +182,7 @@ def stages(settings: PaperSettings) -> list[Stage]:
             "bifurcation.png", "bifurcation", {"param": name},
             {"preset": "paper", "sets": {} if name == "f0" else {"f0": BIF_F0}, "param": name,
              "start": lo, "stop": hi, "omega": BIF_OMEGA, **bif_call}))
+        out.append(_regime_map_stage(name, number[name], settings, jobs))
         values = ",".join(f"{v:g}" for v in FAMILIES[name])
         if name == "f0":
             lo, hi = settings.f0_range
@@ -186,7 +211,51 @@ def stages(settings: PaperSettings) -> list[Stage]:
             ("frc", "--preset", "paper", "--family", f"{name}={values}", *frc_common),
             "frc.png", "frc", {"param": name},
             {"preset": "paper", "family": (name, FAMILIES[name]), **frc_call}))
+        out.append(_fold_map_stage(name, number[name], settings, jobs))
     return out
 
 
-__all__ = ["BIF_F0", "BIF_OMEGA", "FAMILIES", "PaperSettings", "Stage", "stages"]
+def _map_stage(key: str, figure: str, caption: str, name: str, span: tuple[float, float],
+               omegas: tuple[float, float], grid: tuple[int, int], curves: str,
+               sets: dict[str, float], settings: PaperSettings, jobs: list[str]) -> Stage:
+    transient, record = settings.bif_periods
+    set_args = [a for k, v in sets.items() for a in ("--set", f"{k}={v:g}")]
+    argv = ("map", "--preset", "paper", *set_args, "--param", name, "--from", f"{span[0]:g}",
+            "--to", f"{span[1]:g}", "--omega-from", f"{omegas[0]:g}", "--omega-to",
+            f"{omegas[1]:g}", "--grid", f"{grid[0]}x{grid[1]}", "--curves", curves,
+            "--transient", str(transient), "--record", str(record), "--no-progress", *jobs)
+    return Stage(key, figure, caption, argv, "map.png", "map", {"param": name},
+                 {"preset": "paper", "sets": dict(sets), "param": name, "start": span[0],
+                  "stop": span[1], "omega_from": omegas[0], "omega_to": omegas[1],
+                  "grid": grid, "curves": curves, "transient": transient, "record": record,
+                  "jobs": settings.jobs})
+
+
+def _regime_map_stage(name: str, number: int, settings: PaperSettings, jobs: list[str]
+                      ) -> Stage:
+    """The regime chart over (omega, ``name``) in the diagram's setting: where in the plane
+    does each regime of Fig. ``number``(a) exist?"""
+    sets = {} if name == "f0" else {"f0": BIF_F0}
+    lo, hi = REGIME_MAPS[name]
+    where = "" if name == "f0" else f", f0 = {BIF_F0:g}"
+    return _map_stage(
+        f"fig{number}a_map_{name}", f"Fig. {number}(a) (map)",
+        f"Regime chart over (omega, {name}) (preset paper{where}; three chains: from the "
+        f"static state, up and down in omega): the diagram of Fig. {number}(a) is its line "
+        f"omega = {BIF_OMEGA:g}", name, (lo, hi), MAP_OMEGA, settings.regime_map_grid, "none",
+        sets, settings, jobs)
+
+
+def _fold_map_stage(name: str, number: int, settings: PaperSettings, jobs: list[str]) -> Stage:
+    """Fold (and grazing) curves over (omega, ``name``) at the families' setting, with a
+    coarse chart: where the jumps of Fig. ``number``(b) begin and end."""
+    return _map_stage(
+        f"fig{number}b_map_{name}", f"Fig. {number}(b) (map)",
+        f"Fold curves over (omega, {name}) by two-parameter continuation (preset paper, "
+        f"f0 = 0), with cusps, over a regime chart: the curves of Fig. {number}(b) are its "
+        f"lines of constant {name}", name, FOLD_MAPS[name], (FRC_FROM, FRC_TO),
+        settings.fold_map_grid, settings.map_curves, {}, settings, jobs)
+
+
+__all__ = ["BIF_F0", "BIF_OMEGA", "FAMILIES", "FOLD_MAPS", "MAP_OMEGA", "REGIME_MAPS",
+           "PaperSettings", "Stage", "stages"]

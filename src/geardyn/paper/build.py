@@ -16,8 +16,11 @@ from geardyn.paper import (
     BIF_RANGES,
     FAMILIES,
     FIG3_OMEGA,
+    FOLD_MAPS,
     FRC_FROM,
     FRC_TO,
+    MAP_OMEGA,
+    REGIME_MAPS,
     PaperSettings,
     stages,
 )
@@ -84,6 +87,19 @@ def choices(settings: PaperSettings) -> Table:
          f"equilibrium and a seeded perturbation), {settings.bif_periods[0]} transient + "
          f"{settings.bif_periods[1]} recorded base periods, {settings.bif_steps} values",
          "as a slowly varied experiment; two chains expose coexisting attractors"),
+        ("maps", f"regime charts over (omega, c0), (omega, e0) at f0 = {BIF_F0:g} and over "
+         f"(omega, f0) with f0 from {REGIME_MAPS['f0'][0]:g}, omega {MAP_OMEGA[0]:g} to "
+         f"{MAP_OMEGA[1]:g} ({settings.regime_map_grid[0]} x {settings.regime_map_grid[1]}, "
+         f"three chains, exact integrator); fold curves over (omega, c0) and (omega, e0) at "
+         f"f0 = 0 (c0 {FOLD_MAPS['c0'][0]:g} to {FOLD_MAPS['c0'][1]:g}, e0 "
+         f"{FOLD_MAPS['e0'][0]:g} to {FOLD_MAPS['e0'][1]:g}) over a "
+         f"{settings.fold_map_grid[0]} x {settings.fold_map_grid[1]} chart",
+         "the charts hold the bifurcation diagrams as their line omega = "
+         f"{BIF_OMEGA:g} and ask whether the seed's regime sequence occurs on any line; the "
+         "fold curves hold the families' folds and show where their jumps end (cusps). No "
+         "fold curves over (omega, f0): with f0 > 0 the HB base is the rotation (300 "
+         "harmonics), too slow for this run, and the maps' shooting solver is not available "
+         "yet"),
         ("Poincare section", "once per base period at phase 0 of every excitation",
          "with f0 > 0 the base is the rotation (20 mesh periods): sampling per mesh period "
          "would show 20 points of a periodic orbit and look quasi-periodic"),
@@ -137,6 +153,15 @@ def evaluate(root: Path) -> list[C.Claim]:
             seed, pieces = SEED_REGIMES[name]
             rows.append(C.regime_claim(f"Fig. {number[name]}(a)", name, seed, pieces,
                                        values, motions))
+        d = root / f"fig{number[name]}a_map_{name}"
+        if (d / "map.csv").is_file():
+            seed, pieces = SEED_REGIMES[name]
+            guarded(lambda d=d, name=name, seed=seed, pieces=pieces: C.regime_map_claim(
+                f"Fig. {number[name]}(a)", name, seed, pieces, d, BIF_OMEGA))
+        d = root / f"fig{number[name]}b_map_{name}"
+        if (d / "curves.csv").is_file():
+            guarded(lambda d=d, name=name: C.fold_map_claim(
+                f"Fig. {number[name]}(b)", name, d, FAMILIES[name]))
         d = root / f"fig{number[name]}b_{name}"
         if (d / "sweep.csv").is_file():
             guarded(lambda d=d, name=name: C.family_claims(

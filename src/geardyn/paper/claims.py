@@ -433,6 +433,155 @@ def sweep_fold_claim(figure: str, sweep_dir: Path, frc_dir: Path, name: str = "f
                  "one sweep grid cell of a fold of the continued curve")
 
 
+# ---- the maps (Figs. 5-7, maps stages) --------------------------------------------------------
+
+
+def map_lines(directory: Path, name: str) -> dict[float, tuple[list[float], list[list[str]]]]:
+    """The regime chart of a ``map`` folder (``map.csv``) as lines of constant omega: per
+    omega, the parameter values and per value the motions of its chains (``period-n``,
+    ``quasi-periodic``, ``chaotic``)."""
+    by: dict[float, dict[float, list[str]]] = {}
+    for r in _rows(directory / "map.csv"):
+        label = f"period-{r['period']}" if r["motion"] == "periodic" else r["motion"]
+        by.setdefault(float(r["omega"]), {}).setdefault(float(r[name]), []).append(label)
+    return {w: (sorted(d), [d[v] for v in sorted(d)]) for w, d in sorted(by.items())}
+
+
+_GRADE = {REPRODUCED: 2, QUALITATIVE: 1, NOT: 0}
+
+
+def regime_map_claim(figure: str, name: str, seed: str, pieces: list[tuple[float, float, str]],
+                     directory: Path, omega_line: float) -> Claim:
+    """Does the seed's regime sequence occur along some line of constant omega of the chart?
+    The diagram row's rule (:func:`regime_claim`) on every line (the chains as its runs);
+    the verdict is the best line's, and the lines that reach it are named. Where it holds
+    nowhere, the whole chart's classes per quoted range say why."""
+    lines = map_lines(directory, name)
+    if not lines:
+        return Claim(figure, seed, "empty chart", MISSING, "")
+    graded = {w: regime_claim(figure, name, seed, pieces, v, m) for w, (v, m) in lines.items()}
+    best = max(_GRADE[c.verdict] for c in graded.values())
+    verdict = {2: REPRODUCED, 1: QUALITATIVE, 0: NOT}[best]
+    at = [w for w, c in graded.items() if _GRADE[c.verdict] == best]
+    ws = sorted(lines)
+    values = sorted({v for vs, _ in lines.values() for v in vs})
+    head = (f"{len(ws)} lines of constant omega in [{ws[0]:g}, {ws[-1]:g}] x {len(values)} "
+            f"values of {name} in [{values[0]:g}, {values[-1]:g}], "
+            f"{max(len(m) for _, ms in lines.values() for m in ms)} chains per cell. ")
+    if best == 2:
+        head += f"The sequence holds along omega = {_list(at)}. "
+    elif best == 1:
+        head += f"Its periodic/non-periodic classes hold along omega = {_list(at)}; the exact " \
+                f"sequence on no line. "
+    else:
+        head += "The sequence holds on no line. "
+    near = min(lines, key=lambda w: abs(w - omega_line))
+    head += f"On the diagram's line omega = {near:g}: {graded[near].found}. "
+    flat_v = [v for vs, _ in lines.values() for v in vs]
+    flat_m = [m for _, ms in lines.values() for m in ms]
+    census = []
+    for lo, hi, _ in pieces:
+        f = regime_fractions(flat_v, flat_m, lo, hi)
+        census.append(f"{_range_text(name, lo, hi)}: " + (", ".join(
+            f"{k} {100 * f[k]:.0f}%" for k in ("period-1", "period-n", "quasi-periodic",
+                                                "chaotic") if f[k] > 0) if f else "no cells"))
+    head += "The whole chart per quoted range: " + "; ".join(census)
+    rule = ("the diagram row's rule on every line of constant omega of the chart (its chains "
+            "as runs): reproduced if it holds on some line, qualitatively if some line is "
+            "qualitative, else not; the lines are named")
+    return Claim(figure, seed + " (anywhere in the plane?)", head, verdict, rule)
+
+
+def _list(ws: list[float]) -> str:
+    return ", ".join(f"{w:.4g}" for w in ws)
+
+
+def fold_polylines(directory: Path, name: str) -> dict[str, list[tuple[float, float]]]:
+    """The fold curves of a ``map`` folder (``curves.csv``): per curve id its points
+    ``(omega, value)`` in curve order."""
+    out: dict[str, list[tuple[int, float, float]]] = {}
+    for r in _rows(directory / "curves.csv"):
+        if r["kind"] == "fold":
+            out.setdefault(r["curve"], []).append((int(r["point"]), float(r["omega"]),
+                                                   float(r[name])))
+    return {k: [(w, p) for _, w, p in sorted(v)] for k, v in out.items()}
+
+
+def fold_crossings(curves: dict[str, list[tuple[float, float]]], p: float,
+                   window: tuple[float, float]) -> list[float]:
+    """The omegas (inside ``window``) where the fold curves cross the line of constant value
+    ``p``: the folds of the frequency curve at ``p``, so its jumps."""
+    out = []
+    for pts in curves.values():
+        for (w0, p0), (w1, p1) in zip(pts, pts[1:], strict=False):
+            if (p0 - p) * (p1 - p) <= 0 and p0 != p1:
+                w = w0 + (p - p0) / (p1 - p0) * (w1 - w0)
+                if window[0] <= w <= window[1]:
+                    out.append(w)
+    return sorted(out)
+
+
+#: the side on which the seed says the jumps go away (c0 up, e0 down)
+VANISH = {"c0": +1, "e0": -1}
+
+
+def fold_map_claim(figure: str, name: str, directory: Path, family: tuple[float, ...]
+                   ) -> Claim:
+    """Where the jumps of the family end: the folds of the frequency curves at each value,
+    read off the continued fold curves (every line of constant ``name`` crosses them at its
+    folds), and the cusps where two folds merge and a jump vanishes."""
+    rec = json.loads((directory / "points.json").read_text())
+    curves = fold_polylines(directory, name)
+    opts = rec.get("options", {})
+    window = (float(opts.get("omega_from", -math.inf)), float(opts.get("omega_to", math.inf)))
+    lo, hi = sorted((float(opts.get("from", min(family))), float(opts.get("to", max(family)))))
+    side = VANISH[name]
+    start = min(family) if side > 0 else max(family)  # the most nonlinear family value
+    end = hi if side > 0 else lo
+    n_at = {v: len(fold_crossings(curves, v, window)) for v in family}
+    # the scan stops short of the map's edge, where the curves stop by construction
+    scan = [start + (end - start) * 0.995 * k / 400 for k in range(401)]
+    counts = [len(fold_crossings(curves, p, window)) for p in scan]
+    # where folds end: cusps (two folds merge) and isola births/deaths (a closed branch
+    # shrinks to a point); one row per point (a cusp shared by two curves once)
+    ends: dict[tuple[float, float], dict] = {}
+    for c in rec.get("points", []):
+        if c.get("kind") in ("cusp", "isola"):
+            ends.setdefault((round(c[name], 6), round(c["omega"], 6)), c)
+    cusps = sorted(ends.values(), key=lambda c: c[name])
+    cusp_text = "; ".join(f"{c['kind']} at {name} = {c[name]:.4g}, omega {c['omega']:.4f} "
+                          f"({c['status']}, {c['curve']})" for c in cusps) or "none"
+    gone = next((i for i in range(len(scan) - 1) if all(n == 0 for n in counts[i:])), None)
+    found = (f"{len(curves)} fold curve(s) over {name} in [{lo:g}, {hi:g}], omega in "
+             f"[{window[0]:g}, {window[1]:g}]; folds of the frequency curve at "
+             + ", ".join(f"{name} = {v:g}: {n_at[v]}" for v in family)
+             + f"; where folds end (cusps, isola births/deaths): {cusp_text}. ")
+    if counts[0] == 0:
+        verdict = NOT
+        found += f"No fold at {name} = {start:g}: no jump to vanish."
+    elif gone is not None and gone > 0:
+        p_gone = scan[gone]
+        near = min(cusps, key=lambda c: abs(c[name] - p_gone)) if cusps else None
+        found += (f"The last jump vanishes at {name} = {p_gone:.4g}"
+                  + (f" (the {near['kind']} at {near[name]:.4g}, {near['status']})"
+                     if near else "")
+                  + f"; no fold beyond it up to {name} = {end:g}.")
+        verdict = REPRODUCED
+    else:
+        shrink = counts[-1] < counts[0]
+        found += (f"Jumps persist to the map's end ({name} = {end:g}: {counts[-1]} folds, "
+                  f"{counts[0]} at {name} = {start:g}).")
+        verdict = QUALITATIVE if shrink else NOT
+    seed = {"c0": "increasing c0 removes the jumps and the multiple solutions",
+            "e0": "decreasing e0 removes the jumps and the coexistence"}[name]
+    rule = (f"folds of the frequency curve at each {name} = crossings of the continued fold "
+            f"curves; reproduced when every fold is gone from some {name} on toward the "
+            f"seed's side ({'up' if side > 0 else 'down'} from {start:g}) inside the map; "
+            "qualitatively when there are fewer folds at the map's end than at the start; "
+            "else not")
+    return Claim(figure, seed + " (the fold curves)", found, verdict, rule)
+
+
 def waveform_claim(figure: str, directory: Path, label: str) -> Claim:
     rec = json.loads((directory / "compare.json").read_text())
     diff = rec["max_relative_difference"]["overall"]
@@ -475,6 +624,7 @@ def timing_claims(directory: Path) -> list[Claim]:
     return out
 
 
-__all__ = ["Claim", "Curve", "SweepCurve", "backlash_claims", "family_claims", "frc_curves",
-           "motion_table", "regime_claim", "regime_fractions", "sweep_curves",
+__all__ = ["Claim", "Curve", "SweepCurve", "backlash_claims", "family_claims", "fold_crossings",
+           "fold_map_claim", "fold_polylines", "frc_curves", "map_lines", "motion_table",
+           "regime_claim", "regime_fractions", "regime_map_claim", "sweep_curves",
            "sweep_fold_claim", "sweep_jump_claim", "timing_claims", "waveform_claim"]

@@ -174,6 +174,48 @@ def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: li
     print("\n".join(result.report()))
 
 
+def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
+              force: bool) -> None:
+    """The maps behind Figs. 5-7: :func:`geardyn.studies.maps.map` into ``sub`` (the chart's
+    chunks saved as they finish: an interrupted stage resumes)."""
+    from geardyn.analysis.poincare import RecordSettings
+    from geardyn.studies.maps import MapOptions, check_options, parse_curves, resolve_options
+    from geardyn.studies.maps import map as regime_map
+    from geardyn.sweeps.executor import make_executor
+    from geardyn.sweeps.store import ChunkStore
+
+    problem = _problem(stage.call)
+    c = stage.call
+    o = resolve_options(problem, MapOptions(
+        c["param"], float(c["start"]), float(c["stop"]), float(c["omega_from"]),
+        float(c["omega_to"]), tuple(c["grid"]), parse_curves(c["curves"]),
+        settings=RecordSettings(transient=c["transient"], record=c["record"])))
+    check_options(problem, o)
+    out = _output(sub, "map", argv, {"map": o.identity(), "preset": problem.preset,
+                                     "problem": problem.document}, force)
+    ex = make_executor(jobs=c.get("jobs"))
+    try:
+        with out.guard():
+            result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
+                                grid=o.grid, curves=o.curves, integrator=o.integrator,
+                                settings=o.settings, executor=ex,
+                                store=ChunkStore(out.path, out.fingerprint))
+            if result.status.value == "interrupted":
+                from geardyn.errors import Interrupted
+
+                raise Interrupted(result.message)
+            result.write(out, attrs={"command_line": command_line_of(argv)})
+            _finish(out, result, curves=len(result.curves), codim2_points=len(result.codim2),
+                    cells=len(result.chart.cells) if result.chart is not None else 0,
+                    notes=result.notes,
+                    timing={"compute_s": result.compute_s, "curves_s": result.curves_s,
+                            "chart_s": result.chart_s,
+                            "per_curve_s": {t.id: t.seconds for t in result.curves}})
+    finally:
+        ex.close()
+    print("\n".join(result.summary()))
+
+
 def command_line_of(argv: list[str]) -> str:
     from geardyn.io.store import command_line
 
@@ -260,7 +302,8 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     return state
 
 
-__all__ = ["STAGE_RUNNERS", "run_paper", "run_stage", "sweep_stage", "timing_stage"]
+__all__ = ["STAGE_RUNNERS", "map_stage", "run_paper", "run_stage", "sweep_stage",
+           "timing_stage"]
 
 
 # ---- Fig. 7(b): up/down time-integration sweeps ------------------------------------------------
@@ -337,4 +380,4 @@ def sweep_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str
 
 #: the study that runs each kind of stage
 STAGE_RUNNERS = {"compare": compare_stage, "frc": frc_stage, "bifurcation": bifurcation_stage,
-                 "timing": timing_stage, "sweep": sweep_stage}
+                 "map": map_stage, "timing": timing_stage, "sweep": sweep_stage}
