@@ -30,6 +30,10 @@ import math
 import numpy as np
 from numba import njit
 
+#: numba fastmath flags of the run loop and its inlined pieces (as the Newmark kernels): only
+#: ``contract`` (a multiply and an add may fuse into one FMA, rounded once)
+FMA = {"contract"}
+
 STATUS_OK, STATUS_BLOWUP, STATUS_CHATTER, STATUS_EVENT_CAPACITY = 0, 1, 2, 3
 
 #: highest Taylor degree (a step has |L~ h|_F <= 1, which needs 19; the cap only guards)
@@ -380,7 +384,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     changes no cancellation; the scaling only enters the bounds. ``Pw[j] = Phi^(2^j)``
     (``Phi`` the z block of ``exp(L h)``) for the tangent over runs of full steps.
     """
-    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz, Pw = cache
+    key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz, Pw, ealpha, Fk = cache
     idx = state_index(s)
     slot = idx % key.size
     if key[slot] == idx and (Fok[slot] == 1 or not want_dW):
@@ -394,7 +398,8 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     n2 = 2 * n
     ne = crow.shape[0]
     L = Lc[slot]
-    Pcap = Mz.shape[1] - 1
+    Pcap = Mz.shape[2] // n2 - 1
+    table = sysf[10]
     if key[slot] != idx:
         counters[C_BUILDS] += 1
         build_generator(s, sysf, sysi, L)
@@ -403,6 +408,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         Pd[slot] = P
         alpha_h[slot] = alpha
         rho[slot] = taylor_remainder(alpha, P)
+        ealpha[slot] = math.exp(alpha)
         Lh = np.empty((N, N))
         for i in range(N):
             for j in range(N):
@@ -415,14 +421,14 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         for kk in range(P + 1):
             for i in range(n2):
                 for j in range(N):
-                    Mz[slot, kk, i, j] = X[i, j]
+                    Mz[slot, j, kk * n2 + i] = X[i, j]
                     Ez[slot, i, j] += X[i, j]
             for e in range(ne):
                 for j in range(N):
                     acc = 0.0
                     for i in range(N):
                         acc += crow[e, i] * X[i, j]
-                    Rk[slot, e, kk, j] = acc
+                    Rk[slot, e, j, kk] = acc
             if kk < P:
                 _lmul(Lh, X, X2, n2)
                 f = 1.0 / (kk + 1)
@@ -441,6 +447,14 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
                     for r in range(n2):
                         acc += Pw[slot, jj - 1, i, r] * Pw[slot, jj - 1, r, j]
                     Pw[slot, jj, i, j] = acc
+        # the forced part of the full step from every grid point of a period (the oscillators
+        # there are the table's): a full step is then z <- Phi z + Fk[k]
+        for kk in range(Fk.shape[1]):
+            for i in range(n2):
+                acc = 0.0
+                for j in range(n2, N):
+                    acc += Ez[slot, i, j] * table[kk, j - n2]
+                Fk[slot, kk, i] = acc
         # logarithmic norm bound (Gershgorin on the symmetric part of L~)
         mu = -1e300
         for i in range(N):
@@ -492,7 +506,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
         G2 = np.empty((n2, N))
         for i in range(n2):
             for j in range(N):
-                Gz[slot, 0, i, j] = 0.0
+                Gz[slot, j, i] = 0.0
                 Fz[slot, i, j] = 0.0
         for kk in range(1, P + 1):
             f = h / kk
@@ -511,7 +525,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
             for i in range(n2):
                 for j in range(N):
                     G[i, j] = G2[i, j]
-                    Gz[slot, kk, i, j] = G2[i, j]
+                    Gz[slot, j, kk * n2 + i] = G2[i, j]
                     Fz[slot, i, j] += G2[i, j]
         Fok[slot] = 1
     return slot
@@ -651,7 +665,7 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
 
 
 # ---- one step: cheap exclusion test --------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA, inline="always")
 def _hermite_range(p0, d0, p1, d1, h):
     """Min and max over ``[0, h]`` of the cubic Hermite interpolant of ``(p0, d0), (p1, d1)``."""
     m0 = d0 * h
@@ -687,7 +701,34 @@ def _hermite_range(p0, d0, p1, d1, h):
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
+def _inside(se, lo, hi, delta, b):
+    """Whether ``[lo - delta, hi + delta]`` lies inside the region of contact state ``se``."""
+    if se > 0:
+        return lo - delta > b
+    if se < 0:
+        return hi + delta < -b
+    return hi + delta < b and lo - delta > -b
+
+
+@njit(cache=True, fastmath=FMA, inline="always")
+def _step_excluded(se, u0, du0, u1, du1, h, delta, b):
+    """The exclusion test of one element over a grid step (module doc of exact, 1.): the
+    range of the cubic Hermite interpolant widened by ``delta`` inside the state's region.
+    First on the hull of its Bernstein control points ``u0, u0 + h du0 / 3, u1 - h du1 / 3,
+    u1`` (which contains the range: no division, no root), then, only if that is
+    inconclusive, on the range itself; the decision is the range's either way."""
+    c1 = u0 + du0 * (h / 3.0)
+    c2 = u1 - du1 * (h / 3.0)
+    lo = min(min(u0, u1), min(c1, c2))
+    hi = max(max(u0, u1), max(c1, c2))
+    if _inside(se, lo, hi, delta, b):
+        return True
+    lo, hi = _hermite_range(u0, du0, u1, du1, h)
+    return _inside(se, lo, hi, delta, b)
+
+
+@njit(cache=True, fastmath=FMA, inline="always")
 def _scaled_norm_vec(y, d):
     acc = 0.0
     for i in range(y.size):
@@ -696,7 +737,7 @@ def _scaled_norm_vec(y, d):
     return math.sqrt(acc)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _dot(a, b):
     acc = 0.0
     for i in range(a.size):
@@ -704,228 +745,29 @@ def _dot(a, b):
     return acc
 
 
-@njit(cache=True, inline="always")
-def _cheap_test(y, ynew, s, slot, sysf, sysi, sysx, cache):
-    """True if no element can change contact state inside the step (module doc of exact)."""
-    gap = sysf[7]
-    d = sysf[9]
-    crow, cdrow, ctn = sysf[12], sysf[13], sysf[14]
-    nonlin = sysi[3]
-    h = sysx[0]
-    B4h = cache[6]
-    N = y.size
-    ny = _scaled_norm_vec(y, d)
-    for e in range(s.size):
-        if nonlin[e] == 0:
-            continue
-        u0 = _dot(crow[e], y)
-        du0 = _dot(cdrow[e], y)
-        u1 = _dot(crow[e], ynew)
-        du1 = _dot(cdrow[e], ynew)
-        lo, hi = _hermite_range(u0, du0, u1, du1, h)
-        b = gap[e]
-        delta = B4h[slot, e] * ny + 64.0 * N * _EPS * (ctn[e] * ny + b)
-        se = s[e]
-        if se > 0:
-            if not lo - delta > b:
-                return False
-        elif se < 0:
-            if not hi + delta < -b:
-                return False
-        else:
-            if not (hi + delta < b and lo - delta > -b):
-                return False
-    return True
-
-
 # ---- one step: resolution by Taylor polynomials -------------------------------------------------
-@njit(cache=True, inline="always")
-def _horner_rows(M, slot, P, r, out):
-    """``out = sum_{k<=P} r^k M[slot, k]`` (Horner over the powers; every entry independent)."""
-    a, b = out.shape
-    for i in range(a):
-        for j in range(b):
-            out[i, j] = M[slot, P, i, j]
-    for kk in range(P - 1, -1, -1):
-        for i in range(a):
-            for j in range(b):
-                out[i, j] = out[i, j] * r + M[slot, kk, i, j]
+@njit(cache=True, fastmath=FMA, inline="always")
+def _taylor_vectors(M, slot, P, n2, x, nx, V):
+    """``V[k n2 + i] = sum_{j < nx} M[slot, j, k n2 + i] x[j]`` for ``k <= P``: the Taylor
+    vectors ``M_k x`` of the stored powers (``M[slot, j, k n2 + i] = (M_k)_ij``), one contiguous
+    multiply-add over ``(k, i)`` per column ``j`` (vectorised; no reduction chain)."""
+    L = (P + 1) * n2
+    for m in range(L):
+        V[m] = 0.0
+    for j in range(nx):
+        xj = x[j]
+        for m in range(L):
+            V[m] += M[slot, j, m] * xj
 
 
-@njit(cache=True, inline="always")
-def _resolve(y, s, k, th0, want_dW, Y, eta, sysf, sysi, sysx, cache, samp_k, samp_th,
-             samp_z, ptr, store, ev_tau, ev_elem, ev_state, ev_z, counters, max_events,
-             work):
-    """Advance ``y`` (at ``th0`` inside grid step ``k``) to the end of the step, switching the
-    contact state at every crossing. Returns ``(status, ptr, moved)``; ``moved`` is False when
-    nothing was advanced (no crossing, no partial start): the caller then takes the exact
-    full-step matrices for ``y``, the tangent and the sensitivity.
-
-    A segment of length ``w = r h`` from ``y`` in state ``s`` has the Taylor coefficients
-    ``r^k (Rk[e, k] . y)`` of ``u_e`` (root search, :func:`first_root`) and the end state
-    ``(sum_k r'^k Mz[k]) y`` at a fraction ``r'`` of ``h``; the first ``2n`` columns of that
-    sum are ``exp(A_s r' h)``, the tangent's propagator (no saltation), and the powers of the
-    Van Loan block give the sensitivity the same way. The oscillators at the end are the exact
-    rotation of the grid point's values by the offset.
-    """
-    gap, om = sysf[7], sysf[8]
-    d = sysf[9]
-    table = sysf[10]
-    binom = sysf[11]
-    ctn = sysf[14]
-    n, nsp, nonlin = sysi[0], sysi[2], sysi[3]
-    h, T = sysx[0], sysx[1]
-    Pd, rho = cache[7], cache[8]
-    Mz, Rk, Gz = cache[10], cache[11], cache[12]
-    bk, acoef, stk, lo_s, hi_s, tl, tr, C, Fc, zbuf, Ybuf, ebuf = work
-    n2 = 2 * n
-    N = y.size
-    ne = s.size
-    q = Y.shape[1]
-    kn = k % nsp
-    tau_k = (k // nsp) * T + kn * h
-    th = th0
-    forced = -1
-    forced_prev = 0
-    zero_run = 0
-    n_ev = 0
-    moved = th0 > 0.0
-    key, Fok = cache[0], cache[4]
-    while True:
-        idx = state_index(s)
-        slot = idx % key.size
-        if key[slot] != idx or (want_dW and Fok[slot] == 0):
-            slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
-        P = Pd[slot]
-        w = h - th
-        rw = w / h
-        counters[C_TAYLOR] += 1
-        ny = _scaled_norm_vec(y, d)
-        # sum_k |p~_k| <= e^alpha |y~| with alpha <= 1 (the step rule): the rounding scale
-        mag = 2.72 * ny
-        t_best = 2.0
-        e_best = -1
-        new_best = 0
-        for e in range(ne):
-            if nonlin[e] == 0:
-                continue
-            f = 1.0
-            for kk in range(P + 1):
-                acc = 0.0
-                for j in range(N):
-                    acc += Rk[slot, e, kk, j] * y[j]
-                bk[kk] = acc * f
-                f *= rw
-            b = gap[e]
-            m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
-            se = s[e]
-            nf = 2 if se == 0 else 1
-            for fn in range(nf):
-                # G = sg * u + lev >= 0 on the side of the current state
-                if se > 0:
-                    sg, lev, new = 1.0, -b, 0
-                elif se < 0:
-                    sg, lev, new = -1.0, -b, 0
-                elif fn == 0:
-                    sg, lev, new = -1.0, b, 1
-                else:
-                    sg, lev, new = 1.0, b, -1
-                for kk in range(P + 1):
-                    acoef[kk] = sg * bk[kk]
-                acoef[0] += lev
-                # after a switch the function leading back to the previous state starts on
-                # its threshold: divide out t (the far flank of the gap does not)
-                strip = e == forced and new == forced_prev
-                t = first_root(acoef, P, m, strip, binom, stk, lo_s, hi_s, tl, tr, counters)
-                if t >= 0.0 and t < t_best:
-                    t_best = t
-                    e_best = e
-                    new_best = new
-        t_end = t_best if e_best >= 0 else 1.0
-        # samples inside (th, th + t_end w]
-        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > th \
-                and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * _EPS):
-            rs = min(samp_th[ptr] - th, w) / h
-            _horner_rows(Mz, slot, P, rs, C)
-            for i in range(n2):
-                acc = 0.0
-                for j in range(N):
-                    acc += C[i, j] * y[j]
-                samp_z[i, ptr] = acc
-            ptr += 1
-        if e_best < 0 and not moved:
-            return STATUS_OK, ptr, False
-        ell = t_end * w
-        r = ell / h
-        _horner_rows(Mz, slot, P, r, C)  # z rows of exp(L ell)
-        for i in range(n2):
-            acc = 0.0
-            for j in range(N):
-                acc += C[i, j] * y[j]
-            zbuf[i] = acc
-        if q > 0:
-            for i in range(n2):
-                for c in range(q):
-                    acc = 0.0
-                    for j in range(n2):
-                        acc += C[i, j] * Y[j, c]
-                    Ybuf[i, c] = acc
-            for i in range(n2):
-                for c in range(q):
-                    Y[i, c] = Ybuf[i, c]
-        if want_dW:
-            _horner_rows(Gz, slot, P, r, Fc)
-            for i in range(n2):
-                acc = 0.0
-                for j in range(n2):
-                    acc += C[i, j] * eta[j]
-                for j in range(N):
-                    acc += Fc[i, j] * y[j]
-                ebuf[i] = acc
-            for i in range(n2):
-                eta[i] = ebuf[i]
-        counters[C_SEGMENTS] += 1
-        th_new = th + ell
-        for i in range(n2):
-            y[i] = zbuf[i]
-        for j in range(om.size):  # the exact oscillators: the grid values rotated by th_new
-            a = om[j] * th_new
-            ca = math.cos(a)
-            sa = math.sin(a)
-            c0 = table[kn, 1 + 2 * j]
-            s0 = table[kn, 2 + 2 * j]
-            y[n2 + 1 + 2 * j] = c0 * ca - s0 * sa
-            y[n2 + 2 + 2 * j] = s0 * ca + c0 * sa
-        moved = True
-        if e_best < 0:
-            return STATUS_OK, ptr, True
-        # a crossing: switch the element that fired
-        counters[C_EVENTS] += 1
-        n_ev += 1
-        if store:
-            c = counters[C_EVENTS] - 1
-            if c >= ev_tau.size:
-                return STATUS_EVENT_CAPACITY, ptr, True
-            ev_tau[c] = tau_k + th_new
-            ev_elem[c] = e_best
-            ev_state[c] = new_best
-            for i in range(n2):
-                ev_z[i, c] = y[i]
-        if t_best == 0.0:
-            counters[C_ZERO] += 1
-            zero_run += 1
-            if zero_run > 2 * ne + 2:
-                return STATUS_CHATTER, ptr, True
-        else:
-            zero_run = 0
-        if n_ev > max_events:
-            return STATUS_CHATTER, ptr, True
-        forced = e_best
-        forced_prev = s[e_best]
-        s[e_best] = new_best
-        th = th_new
-        if h - th <= 1e-14 * h:
-            return STATUS_OK, ptr, True
+@njit(cache=True, fastmath=FMA, inline="always")
+def _horner_vectors(V, P, n2, r, out):
+    """``out[i] = sum_{k <= P} r^k V[k n2 + i]``."""
+    for i in range(n2):
+        acc = V[P * n2 + i]
+        for kk in range(P - 1, -1, -1):
+            acc = acc * r + V[kk * n2 + i]
+        out[i] = acc
 
 
 @njit(cache=True)
@@ -1092,7 +934,7 @@ def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _flush_tangent(Pw, slot, m, Y, Ybuf):
     """``Y <- Phi^m Y`` for ``m`` pending full steps of one state, by the binary digits of
     ``m`` (the powers commute)."""
@@ -1113,8 +955,29 @@ def _flush_tangent(Pw, slot, m, Y, Ybuf):
         j += 1
 
 
+@njit(cache=True, fastmath=FMA, inline="always")
+def _grid_values(z, n2, kn, crow, cdrow, uo, duo, d, on2, u, du):
+    """``u_e``, ``u_e'`` of every element and ``|y~|`` at grid point ``kn`` of a period, from
+    the ``[x, v]`` part of ``z`` (its first ``n2 = 2n`` entries) and the tabulated oscillator
+    parts: ``uo[kn, e] = crow[e, 2n:] . table[kn]``, ``duo`` likewise, ``on2`` the largest
+    ``|table~[k]|^2`` (the rotation keeps it, up to rounding)."""
+    acc = on2
+    for i in range(n2):
+        v = d[i] * z[i]
+        acc += v * v
+    for e in range(crow.shape[0]):
+        a = uo[kn, e]
+        b = duo[kn, e]
+        for j in range(n2):
+            a += crow[e, j] * z[j]
+            b += cdrow[e, j] * z[j]
+        u[e] = a
+        du[e] = b
+    return math.sqrt(acc)
+
+
 # ---- the run -------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, cache,
               rec_start, rec_stride, rec_z, rec_s, poi_z, log_growth, samp_k, samp_th, samp_z,
               store, ev_tau, ev_elem, ev_state, ev_z, counters, max_abs, max_events):
@@ -1122,82 +985,311 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
     through ``n_steps`` grid steps. Records ``z`` (and ``s``) at grid points
     ``rec_start + j rec_stride`` (``j < rec_z.shape[1]``), at every ``nsp``-th grid point from
     ``k0`` in ``poi_z`` (with the tangent renormalised there when ``lyap``), and at the sorted
-    sample instants ``(samp_k, samp_th)``. Returns ``(status, grid index reached)``."""
+    sample instants ``(samp_k, samp_th)``. Returns ``(status, grid index reached)``.
+
+    The loop of a grid step calls nothing on its common path (the full step that passes the
+    exclusion test): ``z <- Ez y``, the deflections and slopes at the new grid point from
+    ``z`` and tabulated oscillator parts (so the next step starts with them), the test on the
+    Bernstein hull of the Hermite cubic; the tangent of a run of such steps is applied once
+    at its end (:func:`_flush_tangent`). A step that fails the test is resolved
+    (written out in the loop).
+    """
     n, nsp, nonlin = sysi[0], sysi[2], sysi[3]
-    table = sysf[10]
-    Ez, Fz = cache[2], cache[3]
+    gap, d, table = sysf[7], sysf[9], sysf[10]
+    crow, cdrow, ctn, uo, duo = sysf[12], sysf[13], sysf[14], sysf[15], sysf[16]
+    on2 = sysf[17][0]
+    h, T = sysx[0], sysx[1]
+    key, Ez, Fz, Fok, B4h = cache[0], cache[2], cache[3], cache[4], cache[6]
+    Pw, Fk = cache[13], cache[15]
     n2 = 2 * n
     N = y.size
     ne = s.size
     q = Y.shape[1]
     Pm = PMAX + 1
-    work = (np.empty(Pm), np.empty(Pm), np.empty((2 * MAX_DEPTH + 4, Pm)),
-            np.empty(2 * MAX_DEPTH + 4), np.empty(2 * MAX_DEPTH + 4), np.empty(Pm),
-            np.empty(Pm), np.empty((n2, N)), np.empty((n2, N)), np.empty(n2),
-            np.empty((n2, max(q, 1))), np.empty(n2))
-    ynew = np.empty(N)
-    Ynew = np.empty((n2, q))
-    enew = np.empty(n2)
+    bk = np.empty(Pm)
+    acoef = np.empty(Pm)
+    stk = np.empty((2 * MAX_DEPTH + 4, Pm))
+    lo_s = np.empty(2 * MAX_DEPTH + 4)
+    hi_s = np.empty(2 * MAX_DEPTH + 4)
+    tl = np.empty(Pm)
+    tr = np.empty(Pm)
+    zb = np.empty(n2)
+    Yb = np.empty((n2, max(q, 1)))
+    Cq = np.empty((n2, n2))
+    eb = np.empty(n2)
+    V = np.empty(Pm * n2)
+    om, binom = sysf[8], sysf[11]
+    Pd, rho, Mz, Rk, Gz, ealpha = cache[7], cache[8], cache[10], cache[11], cache[12], cache[14]
+    zn = np.empty(n2)
+    en = np.empty(n2)
+    u0 = np.empty(ne)
+    du0 = np.empty(ne)
+    u1 = np.empty(ne)
+    du1 = np.empty(ne)
     any_nl = False
     for e in range(ne):
         if nonlin[e] != 0:
             any_nl = True
+    test = any_nl
+    rnd = 64.0 * N * _EPS  # rounding margin of the test, per unit |y~| (and b)
     n_rec = rec_z.shape[1]
+    n_poi = poi_z.shape[1]
+    n_samp = samp_k.size
+    # the next grid point to record (-1: none)
+    rec_i = 0
+    if n_rec > 0 and k0 > rec_start:
+        rec_i = (k0 - rec_start + rec_stride - 1) // rec_stride
+    rec_next = rec_start + rec_i * rec_stride if rec_i < n_rec else -1
     ptr = 0
     k = k0
+    kc = k0 % nsp
     # records at the start
     if th0 == 0.0:
-        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] == 0.0:
+        while ptr < n_samp and samp_k[ptr] == k and samp_th[ptr] == 0.0:
             for i in range(n2):
                 samp_z[i, ptr] = y[i]
             ptr += 1
-        j = k - rec_start
-        if j >= 0 and j % rec_stride == 0 and j // rec_stride < n_rec:
+        if k == rec_next:
             for i in range(n2):
-                rec_z[i, j // rec_stride] = y[i]
+                rec_z[i, rec_i] = y[i]
             for e in range(ne):
-                rec_s[e, j // rec_stride] = s[e]
-        if poi_z.shape[1] > 0:
+                rec_s[e, rec_i] = s[e]
+            rec_i += 1
+            rec_next = rec_next + rec_stride if rec_i < n_rec else -1
+        if n_poi > 0:
             for i in range(n2):
                 poi_z[i, 0] = y[i]
+    # deflections, slopes and |y~| at the start of the step (carried from step to step)
+    ny0 = _scaled_norm_vec(y, d)
+    for e in range(ne):
+        u0[e] = _dot(crow[e], y)
+        du0[e] = _dot(cdrow[e], y)
     th = th0
-    slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
-    Pw = cache[13]
+    idx = state_index(s)
+    slot = idx % key.size
+    if key[slot] != idx or (want_dW and Fok[slot] == 0):
+        slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
     pending = 0  # full steps whose tangent propagation is still to be applied (one state)
+    since = 0  # grid steps since the last period start (from k0)
+    pi = 0
     for _ in range(n_steps):
-        kn = (k + 1) % nsp
-        need = th > 0.0 or (ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > 0.0)
+        kn = kc + 1
+        if kn == nsp:
+            kn = 0
+        need = th > 0.0 or (ptr < n_samp and samp_k[ptr] == k and samp_th[ptr] > 0.0)
+        have = False  # zn holds the exact full step
+        carried = False  # u1, du1, ny1 hold the values at its end
         full = False
+        ny1 = 0.0
         if not need:
             for i in range(n2):
-                acc = 0.0
-                for j in range(N):
+                acc = Fk[slot, kc, i]
+                for j in range(n2):
                     acc += Ez[slot, i, j] * y[j]
-                ynew[i] = acc
-            for i in range(n2, N):
-                ynew[i] = table[kn, i - n2]
-            if any_nl and not _cheap_test(y, ynew, s, slot, sysf, sysi, sysx, cache):
-                need = True
-            else:
-                full = True
+                zn[i] = acc
+            have = True
+            full = True
+            if test:
+                ny1 = _grid_values(zn, n2, kn, crow, cdrow, uo, duo, d, on2, u1, du1)
+                carried = True
+                for e in range(ne):
+                    if nonlin[e] == 0:
+                        continue
+                    b = gap[e]
+                    delta = B4h[slot, e] * ny0 + rnd * (ctn[e] * ny0 + b)
+                    if not _step_excluded(s[e], u0[e], du0[e], u1[e], du1[e], h, delta, b):
+                        full = False
+                        need = True
+                        break
         if need:
             counters[C_FLAGGED] += 1
             if pending > 0:  # the resolution propagates the tangent itself, from here
-                _flush_tangent(Pw, slot, pending, Y, Ynew)
+                _flush_tangent(Pw, slot, pending, Y, Yb)
                 pending = 0
-            status, ptr, moved = _resolve(y, s, k, th, want_dW, Y, eta, sysf, sysi, sysx,
-                                          cache, samp_k, samp_th, samp_z, ptr, store, ev_tau,
-                                          ev_elem, ev_state, ev_z, counters, max_events, work)
+            # the resolution: advance y (at th inside grid step k) to the end of the step,
+            # switching the contact state at every crossing; moved is False when nothing was
+            # advanced (no crossing, no partial start): the exact full step is taken below.
+            # Written out here, not a function: an inlined function's tuple items and array
+            # arguments are reference counts taken and dropped on every call.
+            status = STATUS_OK
+            tau_k = (k // nsp) * T + kc * h
+            forced = -1
+            forced_prev = 0
+            zero_run = 0
+            n_ev = 0
+            moved = th > 0.0
+            while True:
+                idx = state_index(s)
+                slot = idx % key.size
+                if key[slot] != idx or (want_dW and Fok[slot] == 0):
+                    slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+                P = Pd[slot]
+                ea = ealpha[slot]
+                w = h - th
+                rw = w / h
+                counters[C_TAYLOR] += 1
+                ny = _scaled_norm_vec(y, d)
+                # sum_k |p~_k| <= e^alpha |y~|: the rounding scale of the coefficients
+                mag = ea * ny
+                t_best = 2.0
+                e_best = -1
+                new_best = 0
+                for e in range(ne):
+                    if nonlin[e] == 0:
+                        continue
+                    for kk in range(P + 1):
+                        bk[kk] = 0.0
+                    for j in range(N):
+                        yj = y[j]
+                        for kk in range(P + 1):
+                            bk[kk] += Rk[slot, e, j, kk] * yj
+                    f = rw
+                    for kk in range(1, P + 1):
+                        bk[kk] *= f
+                        f *= rw
+                    b = gap[e]
+                    m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
+                    se = s[e]
+                    nf = 2 if se == 0 else 1
+                    for fn in range(nf):
+                        # G = sg * u + lev >= 0 on the side of the current state
+                        if se > 0:
+                            sg, lev, new = 1.0, -b, 0
+                        elif se < 0:
+                            sg, lev, new = -1.0, -b, 0
+                        elif fn == 0:
+                            sg, lev, new = -1.0, b, 1
+                        else:
+                            sg, lev, new = 1.0, b, -1
+                        for kk in range(P + 1):
+                            acoef[kk] = sg * bk[kk]
+                        acoef[0] += lev
+                        # after a switch the function leading back to the previous state starts on
+                        # its threshold: divide out t (the far flank of the gap does not)
+                        strip = e == forced and new == forced_prev
+                        t = first_root(acoef, P, m, strip, binom, stk, lo_s, hi_s, tl, tr,
+                                       counters)
+                        if t >= 0.0 and t < t_best:
+                            t_best = t
+                            e_best = e
+                            new_best = new
+                t_end = t_best if e_best >= 0 else 1.0
+                # samples inside (th, th + t_end w]
+                while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > th \
+                        and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * _EPS):
+                    rs = min(samp_th[ptr] - th, w) / h
+                    _taylor_vectors(Mz, slot, P, n2, y, N, V)
+                    _horner_vectors(V, P, n2, rs, zb)
+                    for i in range(n2):
+                        samp_z[i, ptr] = zb[i]
+                    ptr += 1
+                if e_best < 0 and not moved:
+                    status, moved = STATUS_OK, False
+                    break
+                r = t_end * rw
+                _taylor_vectors(Mz, slot, P, n2, y, N, V)
+                _horner_vectors(V, P, n2, r, zb)  # z rows of exp(L r h) y
+                if q == 1:
+                    Lv = (P + 1) * n2
+                    for mm in range(Lv):
+                        V[mm] = 0.0
+                    for j in range(n2):
+                        yj = Y[j, 0]
+                        for mm in range(Lv):
+                            V[mm] += Mz[slot, j, mm] * yj
+                    _horner_vectors(V, P, n2, r, eb)
+                    for i in range(n2):
+                        Y[i, 0] = eb[i]
+                elif q > 1:
+                    for j in range(n2):
+                        for i in range(n2):
+                            acc = Mz[slot, j, P * n2 + i]
+                            for kk in range(P - 1, -1, -1):
+                                acc = acc * r + Mz[slot, j, kk * n2 + i]
+                            Cq[i, j] = acc
+                    for i in range(n2):
+                        for c in range(q):
+                            acc = 0.0
+                            for j in range(n2):
+                                acc += Cq[i, j] * Y[j, c]
+                            Yb[i, c] = acc
+                    for i in range(n2):
+                        for c in range(q):
+                            Y[i, c] = Yb[i, c]
+                if want_dW:
+                    _taylor_vectors(Gz, slot, P, n2, y, N, V)
+                    Lv = (P + 1) * n2
+                    for j in range(n2):
+                        ej = eta[j]
+                        for mm in range(Lv):
+                            V[mm] += Mz[slot, j, mm] * ej
+                    _horner_vectors(V, P, n2, r, eb)
+                    for i in range(n2):
+                        eta[i] = eb[i]
+                counters[C_SEGMENTS] += 1
+                th_new = th + t_end * w
+                for i in range(n2):
+                    y[i] = zb[i]
+                moved = True
+                if e_best < 0:
+                    status, moved = STATUS_OK, True
+                    break
+                for j in range(om.size):  # the exact oscillators: the grid values rotated by th_new
+                    a = om[j] * th_new
+                    ca = math.cos(a)
+                    sa = math.sin(a)
+                    c0 = table[kc, 1 + 2 * j]
+                    s0 = table[kc, 2 + 2 * j]
+                    y[n2 + 1 + 2 * j] = c0 * ca - s0 * sa
+                    y[n2 + 2 + 2 * j] = s0 * ca + c0 * sa
+                # a crossing: switch the element that fired
+                counters[C_EVENTS] += 1
+                n_ev += 1
+                if store:
+                    c = counters[C_EVENTS] - 1
+                    if c >= ev_tau.size:
+                        status, moved = STATUS_EVENT_CAPACITY, True
+                        break
+                    ev_tau[c] = tau_k + th_new
+                    ev_elem[c] = e_best
+                    ev_state[c] = new_best
+                    for i in range(n2):
+                        ev_z[i, c] = y[i]
+                if t_best == 0.0:
+                    counters[C_ZERO] += 1
+                    zero_run += 1
+                    if zero_run > 2 * ne + 2:
+                        status, moved = STATUS_CHATTER, True
+                        break
+                else:
+                    zero_run = 0
+                if n_ev > max_events:
+                    status, moved = STATUS_CHATTER, True
+                    break
+                forced = e_best
+                forced_prev = s[e_best]
+                s[e_best] = new_best
+                th = th_new
+                if h - th <= 1e-14 * h:
+                    status, moved = STATUS_OK, True
+                    break
             if status != STATUS_OK:
                 return status, k
             # the state may have changed (and a slot been rebuilt): look it up again
-            slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
-            if not moved:  # no crossing: the exact full step after all
-                for i in range(n2):
-                    acc = 0.0
-                    for j in range(N):
-                        acc += Ez[slot, i, j] * y[j]
-                    ynew[i] = acc
+            idx = state_index(s)
+            slot = idx % key.size
+            if key[slot] != idx or (want_dW and Fok[slot] == 0):
+                slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
+            if moved:
+                carried = False
+            else:  # no crossing: the exact full step after all
+                if not have:
+                    for i in range(n2):
+                        acc = Fk[slot, kc, i]
+                        for j in range(n2):
+                            acc += Ez[slot, i, j] * y[j]
+                        zn[i] = acc
+                    carried = False
                 full = True
         if full:
             if q > 0:
@@ -1209,45 +1301,57 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                         acc += Ez[slot, i, j] * eta[j]
                     for j in range(N):
                         acc += Fz[slot, i, j] * y[j]
-                    enew[i] = acc
+                    en[i] = acc
                 for i in range(n2):
-                    eta[i] = enew[i]
+                    eta[i] = en[i]
             for i in range(n2):
-                y[i] = ynew[i]
+                y[i] = zn[i]
         for i in range(n2, N):  # the oscillators from the exact table (no drift)
             y[i] = table[kn, i - n2]
         th = 0.0
         k += 1
+        kc = kn
+        since += 1
         counters[C_STEPS] += 1
         for i in range(n2):
             if not abs(y[i]) <= max_abs:
                 return STATUS_BLOWUP, k
-        while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] == 0.0:
+        if carried:
+            ny0 = ny1
+            for e in range(ne):
+                u0[e] = u1[e]
+                du0[e] = du1[e]
+        elif test:
+            ny0 = _grid_values(y, n2, kn, crow, cdrow, uo, duo, d, on2, u0, du0)
+        while ptr < n_samp and samp_k[ptr] == k and samp_th[ptr] == 0.0:
             for i in range(n2):
                 samp_z[i, ptr] = y[i]
             ptr += 1
-        j = k - rec_start
-        if j >= 0 and j % rec_stride == 0 and j // rec_stride < n_rec:
+        if k == rec_next:
             for i in range(n2):
-                rec_z[i, j // rec_stride] = y[i]
+                rec_z[i, rec_i] = y[i]
             for e in range(ne):
-                rec_s[e, j // rec_stride] = s[e]
-        if pending > 0 and (k - k0) % nsp == 0:
-            # once a period at least, so that a run never exceeds nsp < 2^len(Pw)
-            _flush_tangent(Pw, slot, pending, Y, Ynew)
-            pending = 0
-        if (k - k0) % nsp == 0 and (k - k0) // nsp < poi_z.shape[1]:
-            pi = (k - k0) // nsp
-            for i in range(n2):
-                poi_z[i, pi] = y[i]
-            if lyap and q == 1:
-                nrm = 0.0
+                rec_s[e, rec_i] = s[e]
+            rec_i += 1
+            rec_next = rec_next + rec_stride if rec_i < n_rec else -1
+        if since == nsp:
+            since = 0
+            pi += 1
+            if pending > 0:
+                # once a period at least, so that a run never exceeds nsp < 2^len(Pw)
+                _flush_tangent(Pw, slot, pending, Y, Yb)
+                pending = 0
+            if pi < n_poi:
                 for i in range(n2):
-                    nrm += Y[i, 0] * Y[i, 0]
-                nrm = math.sqrt(nrm)
-                log_growth[pi - 1] = math.log(nrm)
-                for i in range(n2):
-                    Y[i, 0] /= nrm
+                    poi_z[i, pi] = y[i]
+                if lyap and q == 1:
+                    nrm = 0.0
+                    for i in range(n2):
+                        nrm += Y[i, 0] * Y[i, 0]
+                    nrm = math.sqrt(nrm)
+                    log_growth[pi - 1] = math.log(nrm)
+                    for i in range(n2):
+                        Y[i, 0] /= nrm
     if pending > 0:
-        _flush_tangent(Pw, slot, pending, Y, Ynew)
+        _flush_tangent(Pw, slot, pending, Y, Yb)
     return STATUS_OK, k

@@ -325,7 +325,8 @@ class ExactPropagator:
         # the grid: a bound on |L~_s|_F over every state (base state + element increments)
         L = np.empty((N, N))
         sysf0 = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
-                           np.zeros((1, 1 + 2 * m)), st.crow, st.crow, np.zeros(ne))
+                           np.zeros((1, 1 + 2 * m)), st.crow, st.crow, np.zeros(ne),
+                           np.zeros((1, ne)), np.zeros((1, ne)), 0.0)
         sysi0 = (n, m, 1, st.nonlin)
         bound = K.norm_bound(st.base, sysf0, sysi0, L)
         self.norm_bound = float(bound)
@@ -349,8 +350,14 @@ class ExactPropagator:
         self._crow, self._cdrow = crow, cdrow
         self._nonlin = st.nonlin
         self._gap = st.gap
+        # the oscillator parts of u_e, u_e' and |y~|^2 at every grid point of a period (the
+        # grid step forms u, u' at its end from [x, v] and these)
+        n2 = 2 * n
+        uo = table @ crow[:, n2:].T
+        duo = table @ cdrow[:, n2:].T
+        on2 = float(np.max(np.sum((table * d[n2:]) ** 2, axis=1)))
         self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
-                                table, crow, cdrow, ctn)
+                                table, crow, cdrow, ctn, uo, duo, on2)
         self._sysi = (n, m, nsp, st.nonlin)
         self._sysx = np.array([h, T, W])
         self._generators: dict = {}
@@ -363,10 +370,11 @@ class ExactPropagator:
                        np.empty((slots, 2 * n, N)), np.empty((slots, 2 * n, N)),
                        np.zeros(slots, dtype=np.int64), np.empty((slots, 2 * n, N)),
                        np.empty((slots, max(ne, 1))), np.zeros(slots, dtype=np.int64),
-                       np.empty(slots), np.empty(slots), np.empty((slots, pcap + 1, 2 * n, N)),
-                       np.empty((slots, max(ne, 1), pcap + 1, N)),
-                       np.empty((slots, pcap + 1, 2 * n, N)),
-                       np.empty((slots, max(1, nsp.bit_length()), 2 * n, 2 * n)))
+                       np.empty(slots), np.empty(slots), np.empty((slots, N, (pcap + 1) * 2 * n)),
+                       np.empty((slots, max(ne, 1), N, pcap + 1)),
+                       np.empty((slots, N, (pcap + 1) * 2 * n)),
+                       np.empty((slots, max(1, nsp.bit_length()), 2 * n, 2 * n)),
+                       np.empty(slots), np.empty((slots, nsp, 2 * n)))
 
     @property
     def excitation(self) -> Excitation:
@@ -376,11 +384,12 @@ class ExactPropagator:
         return self._excitation
 
     @staticmethod
-    def _pack(MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, crow, cdrow, ctn):
+    def _pack(MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, crow, cdrow, ctn, uo, duo, on2):
         c = np.ascontiguousarray
         return (c(MK), c(MC), c(MF), c(MFW), c(ML.reshape(-1, MK.shape[0])),
                 c(WC.reshape(-1, MK.shape[0])), c(EO), c(gap), c(om), c(d), c(table),
-                c(_BINOM), c(crow), c(cdrow), c(ctn))
+                c(_BINOM), c(crow), c(cdrow), c(ctn), c(uo, dtype=float), c(duo, dtype=float),
+                np.array([float(on2)]))
 
     # -- states ---------------------------------------------------------------------------------
     def oscillators(self, tau: float) -> np.ndarray:
