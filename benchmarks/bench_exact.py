@@ -26,6 +26,12 @@ f0 = 1, the base frequency is the rotation and the mesh its 20th harmonic; ``ome
 4. **Throughput for bifurcation diagrams**: base periods per second with and without the
    tangent (largest Lyapunov exponent) propagation, exact (:meth:`ExactPropagator.lyapunov`)
    against Newmark (:func:`geardyn.integrate.tangent.run_tangent`, default steps).
+5. **Recording an attractor** (the bifurcation diagrams' and regime charts' unit of work):
+   :func:`~geardyn.analysis.poincare.record_attractor_exact` against the Newmark
+   :func:`~geardyn.analysis.poincare.record_attractor` on the same default
+   :class:`~geardyn.analysis.poincare.RecordSettings` (300 transient + 100 recorded base
+   periods, Lyapunov tangent on), from the static state; base periods per second and their
+   ratio. ``--recording``: this section only (no reference orbit needed).
 
 Times are wall clock after a warm-up (compiled kernels loaded or compiled), BLAS pinned to one
 thread, median of ``--repeats``; the load average is printed with every table (other
@@ -47,6 +53,7 @@ import warnings
 import numpy as np
 
 import geardyn as g
+from geardyn.analysis.poincare import RecordSettings, record_attractor, record_attractor_exact
 from geardyn.analysis.timing import rel_err, steady_state_timing
 from geardyn.continuation.frc import default_options, frequency_response, trace
 from geardyn.harmonic.basis import HarmonicBasis
@@ -260,22 +267,48 @@ def throughput_section(gs, steady: dict, repeats: int, out: dict) -> None:
     print(f"| ratio exact / Newmark | | {rate['exact'] / rate['newmark']:.1f} | "
           f"{rate['exact_tangent'] / rate['newmark_tangent']:.1f} | |")
 
+def recording_section(gs, repeats: int, out: dict) -> None:
+    system, W = gs.system, gs.base_frequency(OMEGA)
+    st = RecordSettings()
+    warm = RecordSettings(transient=2, record=4)
+    rate, recs = {}, {}
+    for name, fn in (("exact", record_attractor_exact), ("newmark", record_attractor)):
+        fn(system, W, settings=warm)
+        t, _, recs[name] = timed(lambda fn=fn: fn(system, W, settings=st), repeats)
+        rate[name] = (st.transient + st.record) / t
+    out.update({f"record_periods_per_s_{k}": v for k, v in rate.items()})
+    print(f"\n### 5. Recording an attractor (Table 1, omega = {OMEGA}, {st.transient} + "
+          f"{st.record} base periods, Lyapunov on), load {load_average():.2f}\n")
+    print("| recorder | steps per period | base periods / s | Lyapunov exponent |")
+    print("|---|---|---|---|")
+    for name in rate:
+        r = recs[name]
+        print(f"| {name} | {r.steps_per_period} | {rate[name]:.4g} | {r.lyapunov:.6g} |")
+    print(f"| ratio exact / Newmark | | {rate['exact'] / rate['newmark']:.2f} | |")
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--recording", action="store_true", help="section 5 only")
     args = ap.parse_args(argv)
     repeats = 3 if args.quick else args.repeats
     print(header("bench_exact"))
     gs = g.preset("table1").to_system()
     out: dict = {"bench": "exact", "load_start": load_average()}
     with pinned_blas():
+        if args.recording:
+            recording_section(gs, repeats, out)
+            if args.json:
+                emit_json(out)
+            return 0
         steady = steady_state_section(gs, repeats, out)
         curve_section(gs, repeats, args.quick, out)
         per_period_section(gs, steady, repeats, out)
         throughput_section(gs, steady, repeats, out)
+        recording_section(gs, repeats, out)
     out["load_end"] = load_average()
     print(f"\nload average at the end: {out['load_end']:.2f}")
     if args.json:
