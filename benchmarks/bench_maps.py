@@ -17,8 +17,8 @@ Each is set beside the one-parameter frequency continuation (with Floquet stabil
 the same problem over its frequency window: the ratio says what the second parameter costs.
 
 Regime charts: the paper preset over ``omega`` in [0.1, 0.6] and ``c0`` in [0.05, 3], 300 +
-100 base periods per cell (Lyapunov exponent on), 3 chains, Newmark (the exact event-driven
-integrator the issue's 60 s target assumes is not in this build), on 1 and 2 local workers,
+100 base periods per cell (Lyapunov exponent on), 3 chains, by the exact event-driven
+integrator (the charts' default here) and by Newmark side by side, on 1 and 2 local workers,
 for the grids ``--grids`` (N x N); the cost per cell and the extrapolation to 100 x 100
 (``run_chart`` directly: the map's curve stage is not part of these rows).
 ``--full`` also runs the 100 x 100 chart on every core. The machine's load average is
@@ -109,13 +109,14 @@ def bench_fold(name: str, repeats: int) -> dict:
             "codim2": [c.kind for c in curve.codim2], "stop": list(curve.stop_reasons)}
 
 
-def _chart_plan(n: int, m: int):
+def _chart_plan(n: int, m: int, integrator: str = "exact"):
     import geardyn as g
     from geardyn.analysis.poincare import RecordSettings
     from geardyn.studies.chart import ChartPlan
 
     return ChartPlan(g.problem("paper"), "c0", tuple(np.linspace(0.1, 0.6, n)),
-                     tuple(np.linspace(0.05, 3.0, m)), RecordSettings())
+                     tuple(np.linspace(0.05, 3.0, m)), RecordSettings(),
+                     integrator=integrator)
 
 
 def _steps(plan) -> int:
@@ -130,16 +131,16 @@ def _steps(plan) -> int:
     return total * len(plan.chains)
 
 
-def bench_chart(n: int, jobs: int) -> dict:
+def bench_chart(n: int, jobs: int, integrator: str) -> dict:
     from geardyn.studies.chart import run_chart
     from geardyn.sweeps.executor import ProcessExecutor, SerialExecutor
 
-    plan = _chart_plan(n, n)
-    steps = _steps(plan)
+    plan = _chart_plan(n, n, integrator)
+    steps = _steps(plan) if integrator == "newmark" else None
     ex = SerialExecutor() if jobs == 1 else ProcessExecutor(jobs)
     try:
         if jobs > 1:  # start the pool and compile in the workers before timing
-            run_chart(_chart_plan(2, 1), executor=ex)
+            run_chart(_chart_plan(2, 1, integrator), executor=ex)
         load0 = load_average()
         t = time.perf_counter()
         out = run_chart(plan, executor=ex)
@@ -148,9 +149,9 @@ def bench_chart(n: int, jobs: int) -> dict:
         ex.close()
     assert out.status == "success", out.message
     cells = plan.n_cells()
-    return {"grid": f"{n}x{n}", "jobs": jobs, "cells": cells, "chunks": plan.n_chunks(),
-            "wall_s": wall, "ms_per_cell": 1e3 * wall / cells,
-            "Msteps_per_s": steps / wall / 1e6, "load_before": load0,
+    return {"grid": f"{n}x{n}", "jobs": jobs, "integrator": integrator, "cells": cells,
+            "chunks": plan.n_chunks(), "wall_s": wall, "ms_per_cell": 1e3 * wall / cells,
+            "Msteps_per_s": steps / wall / 1e6 if steps else None, "load_before": load0,
             "load_after": load_average(), "extrapolated_100x100_s": wall * 30000 / cells}
 
 
@@ -170,7 +171,8 @@ def main() -> None:
         # compile the kernels (numba) once before timing
         from geardyn.studies.chart import run_chart
 
-        run_chart(_chart_plan(1, 1))
+        run_chart(_chart_plan(1, 1, "exact"))
+        run_chart(_chart_plan(1, 1, "newmark"))
         folds = [bench_fold(name, args.repeats) for name in ("spring", "paper")]
     print("\n### Fold curves across the parameter (median of "
           f"{args.repeats} runs)\n")
@@ -188,30 +190,39 @@ def main() -> None:
     charts = []
     for n in (int(k) for k in args.grids.split(",")):
         for jobs in (1, 2):
-            charts.append(bench_chart(n, jobs))
+            for integrator in ("exact", "newmark"):
+                charts.append(bench_chart(n, jobs, integrator))
     if args.full:
-        charts.append(bench_chart(100, os.cpu_count() or 1))
+        charts.append(bench_chart(100, os.cpu_count() or 1, "exact"))
     print("\n### Regime chart, paper preset (omega 0.1-0.6 x c0 0.05-3, 300 + 100 periods, "
-          "3 chains, Newmark)\n")
-    print("| grid | workers | cells | chunks | wall [s] | ms per cell | M steps/s | "
-          "100 x 100 at this rate [s] | load before / after |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "3 chains)\n")
+    print("| grid | workers | integrator | cells | chunks | wall [s] | ms per cell | "
+          "M steps/s | 100 x 100 at this rate [s] | load before / after |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in charts:
-        print(f"| {r['grid']} | {r['jobs']} | {r['cells']} | {r['chunks']} | {r['wall_s']:.2f} "
-              f"| {r['ms_per_cell']:.1f} | {r['Msteps_per_s']:.1f} | "
+        rate = f"{r['Msteps_per_s']:.1f}" if r["Msteps_per_s"] else "-"
+        print(f"| {r['grid']} | {r['jobs']} | {r['integrator']} | {r['cells']} | "
+              f"{r['chunks']} | {r['wall_s']:.2f} | {r['ms_per_cell']:.1f} | {rate} | "
               f"{r['extrapolated_100x100_s']:.0f} | {r['load_before']:.2f} / "
               f"{r['load_after']:.2f} |")
-    by = {(r["grid"], r["jobs"]): r for r in charts}
+    by = {(r["grid"], r["jobs"], r["integrator"]): r for r in charts}
     for n in (int(k) for k in args.grids.split(",")):
-        one, two = by.get((f"{n}x{n}", 1)), by.get((f"{n}x{n}", 2))
+        one, two = by.get((f"{n}x{n}", 1, "exact")), by.get((f"{n}x{n}", 2, "exact"))
         if one and two:
-            print(f"- {n}x{n}: 2 workers {one['wall_s'] / two['wall_s']:.2f}x faster than 1")
+            print(f"- {n}x{n} exact: 2 workers {one['wall_s'] / two['wall_s']:.2f}x faster "
+                  f"than 1")
+        for jobs in (1, 2):
+            e, nm = by.get((f"{n}x{n}", jobs, "exact")), by.get((f"{n}x{n}", jobs, "newmark"))
+            if e and nm:
+                print(f"- {n}x{n}, {jobs} worker(s): exact {nm['wall_s'] / e['wall_s']:.2f}x "
+                      f"faster than Newmark")
     grids = sorted({r["cells"] for r in charts if r["jobs"] == 2})
     if len(grids) >= 2:
-        pts = [(r["cells"], r["wall_s"]) for r in charts if r["jobs"] == 2]
+        pts = [(r["cells"], r["wall_s"]) for r in charts
+               if r["jobs"] == 2 and r["integrator"] == "exact"]
         c, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
         slope = float(np.polyfit(c, t, 1)[0])
-        print(f"- wall time ~ cells^{slope:.2f} on 2 workers (1 = linear in the grid)")
+        print(f"- wall time ~ cells^{slope:.2f} on 2 workers, exact (1 = linear in the grid)")
         res["grid_slope"] = slope
     res["charts"] = charts
     res["load_after"] = load_average()

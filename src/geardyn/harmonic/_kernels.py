@@ -94,6 +94,22 @@ def _sign(x):
 
 
 @njit(cache=True)
+def _sort_small(a):
+    """``a`` sorted in place by insertion and returned: the arrays here are short and come
+    nearly sorted (phases found in grid order, one wrap at most), so this is linear in
+    practice, and it compiles in a fraction of the time numba's generic quicksort for
+    ``np.sort`` takes on a cold cache (measured: benchmarks/bench_startup.py)."""
+    for i in range(1, a.size):
+        v = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > v:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = v
+    return a
+
+
+@njit(cache=True)
 def crossings(c, d, level):
     """Sorted phases in ``[0, 2 pi)`` where ``c`` (sampled as ``d``) crosses ``level``.
 
@@ -144,7 +160,7 @@ def crossings(c, d, level):
                 break
         out[k] = t % TWO_PI  # Python (and np.mod) semantics: in [0, 2 pi)
         k += 1
-    return np.sort(out)
+    return _sort_small(out)
 
 
 @njit(cache=True)
@@ -155,7 +171,7 @@ def contact_segments(c, d, half_gap):
     else:
         tp = crossings(c, d, half_gap)
         tm = crossings(c, d, -half_gap)
-        times = np.sort(np.concatenate((tp, tm)))
+        times = _sort_small(np.concatenate((tp, tm)))
     m = times.size
     if m == 0:
         starts = np.zeros(1)
@@ -521,7 +537,7 @@ def schedule_single(starts, states, nu, period, min_gap):
     raw[1] = period
     for i in range(nsw):
         raw[2 + i] = (starts[i] % TWO_PI) / nu
-    raw = np.sort(raw)
+    raw = _sort_small(raw)
     taus = np.empty(raw.size)
     k = 0
     for i in range(raw.size):
