@@ -49,6 +49,8 @@ BENCHES = (
     ("steady_state", "bench_steady_state.py", True, True, [], 1200),
     ("frc", "bench_frc.py", False, True, [], 1200),
     ("startup", "bench_startup.py", True, True, [], 900),
+    # every command on an empty JIT cache against the cache it filled (tables as printed)
+    ("firstrun", "bench_firstrun.py", True, True, [], 1200),
     ("bifurcation", "bench_bifurcation.py", True, True, [], 900),
     ("bifurcation_800", "bench_bifurcation.py", True, True,
      ["--steps-per-period", "19968", "--values", "100"], 900),

@@ -1,0 +1,103 @@
+"""First run on a fresh clone: every command with an empty JIT cache, against the same
+command with the cache it just filled.
+
+Usage: ``python benchmarks/bench_firstrun.py [--quick] [--json] [--geardyn PATH]``
+
+Each command runs in a fresh process twice with ``NUMBA_CACHE_DIR`` pointing at a new empty
+folder: the first run compiles every numba kernel it calls (what a user's first command on a
+fresh clone pays), the second loads them from that cache. ``compile [s]`` is the difference
+of the two wall times: the compilation the first run paid. The issue's target: under 10 s of
+compilation for every command. Each command's own work is small (a few points, a few periods)
+so that the difference is the compilation. ``--quick``: four commands only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import emit_json, header, load_average  # noqa: E402
+from bench_startup import console_script, run_once  # noqa: E402
+
+#: (name, arguments before --out); small runs, so that the difference is the compilation
+COMMANDS: list[tuple[str, list[str]]] = [
+    ("solve table1 (HB, 300 harmonics)", ["solve", "--preset", "table1", "--omega", "0.3"]),
+    ("solve paper (HB, 15 harmonics)", ["solve", "--preset", "paper", "--omega", "0.25"]),
+    ("solve --solver shooting", ["solve", "--preset", "table1", "--omega", "0.3", "--solver",
+                                 "shooting"]),
+    ("frc paper", ["frc", "--preset", "paper", "--from", "0.2", "--to", "0.3"]),
+    ("simulate (Newmark)", ["simulate", "--preset", "table1", "--omega", "0.3", "--periods",
+                            "5"]),
+    ("simulate --method exact", ["simulate", "--preset", "table1", "--omega", "0.3",
+                                 "--periods", "5", "--method", "exact"]),
+    ("compare", ["compare", "--preset", "paper", "--omega", "0.3"]),
+    ("bifurcation (exact)", ["bifurcation", "--preset", "paper", "--param", "omega", "--from",
+                             "0.3", "--to", "0.35", "--steps", "3", "--transient", "20",
+                             "--record", "8", "--jobs", "1", "--no-progress"]),
+    ("bifurcation (Newmark)", ["bifurcation", "--preset", "paper", "--param", "omega",
+                               "--from", "0.3", "--to", "0.35", "--steps", "3", "--transient",
+                               "20", "--record", "8", "--jobs", "1", "--no-progress",
+                               "--integrator", "newmark"]),
+    ("basins", ["basins", "--preset", "paper", "--omega", "0.3", "--grid", "3x3",
+                "--transient", "20", "--record", "8", "--jobs", "1", "--no-progress"]),
+    ("map", ["map", "--preset", "paper", "--param", "c0", "--from", "0.5", "--to", "1",
+             "--omega-from", "0.25", "--omega-to", "0.3", "--grid", "2x2", "--curves", "fold",
+             "--starts", "1", "--transient", "20", "--record", "8", "--jobs", "1",
+             "--no-progress"]),
+]
+QUICK = ("solve table1 (HB, 300 harmonics)", "frc paper", "simulate --method exact",
+         "bifurcation (exact)")
+
+
+def first_and_second(geardyn: list[str], args: list[str], root: Path) -> dict:
+    """Wall and CPU time of the command on an empty JIT cache, then on the cache it filled."""
+    cache = Path(tempfile.mkdtemp(prefix="jit-", dir=root))
+    env = {"NUMBA_CACHE_DIR": str(cache), "GEARDYN_FIGURE_WORKER": "0"}
+    cmd = [*geardyn, *args, "--out", str(root / "out"), "--force"]
+    cold, cold_cpu = run_once(cmd, env)
+    warm, warm_cpu = run_once(cmd, env)
+    files = sum(1 for _ in cache.rglob("*.nbi"))
+    return {"cold_s": cold, "warm_s": warm, "compile_s": cold - warm, "cold_cpu_s": cold_cpu,
+            "warm_cpu_s": warm_cpu, "kernels_cached": files}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="four commands only")
+    ap.add_argument("--json", action="store_true", help="also print one JSON result line")
+    ap.add_argument("--geardyn", metavar="PATH", help="the geardyn executable to time")
+    args = ap.parse_args(argv)
+    geardyn = console_script(args.geardyn)
+    print(header("bench_firstrun"))
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="firstrun-") as tmp:
+        for name, cmd in COMMANDS:
+            if args.quick and name not in QUICK:
+                continue
+            load0 = load_average()
+            r = first_and_second(geardyn, cmd, Path(tmp))
+            rows.append({"name": name, "command": "geardyn " + " ".join(cmd),
+                         "load_before": load0, "load_after": load_average(), **r})
+    print("\n### First run (empty JIT cache) against the second (its cache)\n")
+    print("| command | first run [s] | second run [s] | compile [s] | under 10 s | "
+          "kernels cached | load before / after |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['cold_s']:.1f} | {r['warm_s']:.1f} | {r['compile_s']:.1f} "
+              f"| {'yes' if r['compile_s'] < 10 else 'no'} | {r['kernels_cached']} | "
+              f"{r['load_before']:.2f} / {r['load_after']:.2f} |")
+    for r in rows:
+        print(f"- {r['name']}: `{r['command']}`")
+    worst = max(rows, key=lambda r: r["compile_s"])
+    print(f"\nlargest compilation: {worst['name']}, {worst['compile_s']:.1f} s")
+    if args.json:
+        emit_json({"bench": "firstrun", "rows": rows, "max_compile_s": worst["compile_s"]})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
