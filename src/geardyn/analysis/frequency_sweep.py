@@ -55,8 +55,11 @@ def frequency_sweep(
     v0: np.ndarray | None = None,
 ) -> SweepResult:
     """Integrate ``periods`` base periods at each ``W`` in ``omegas`` (in the given order),
-    carrying the state over, and measure the last ``measure_periods``."""
-    from geardyn.integrate import simulate
+    carrying the state over, and measure the last ``measure_periods`` on the default
+    recording grid (:func:`~geardyn.integrate.default_record_every`: about 200 samples per
+    fastest period; every step would cost ten times the integration in memory traffic and
+    move the extremes by less than 1e-4 of the amplitude)."""
+    from geardyn.integrate import default_record_every, default_steps_per_period, simulate
 
     omegas = np.asarray(omegas, dtype=float)
     x, v = x0, v0
@@ -64,9 +67,10 @@ def frequency_sweep(
     steps = 0
     e = system.backlash[0] if system.backlash else None
     for W in omegas:
+        nsp = steps_per_period or default_steps_per_period(system, float(W))
         r = simulate(system, float(W), periods, method=method, x0=x, v0=v, record="all",
-                     transient_periods=periods - measure_periods,
-                     steps_per_period=steps_per_period)
+                     transient_periods=periods - measure_periods, steps_per_period=nsp,
+                     record_every=default_record_every(system, float(W), nsp))
         steps += int(r.steps)
         q = r.q[0] if e is not None else r.x[0]
         qmax.append(float(q.max()))

@@ -258,10 +258,11 @@ def write_report(root: Path, settings: PaperSettings, state: dict[str, Any]) -> 
         if regimes:
             blocks.append(Code(regimes))
     blocks += [Heading("Reproduce"),
-               Para("`geardyn paper --out DIR` (full, about 2 minutes on 2 cores) or "
-                    "`geardyn paper --quick --out DIR` (coarse). Rerunning on the same DIR "
-                    "skips finished stages and resumes interrupted ones. Each stage can be "
-                    "rerun alone with the command shown under its figure."),
+               Para(f"`geardyn paper --out DIR` (full) or `geardyn paper --quick --out DIR` "
+                    f"(coarse); this {mode} run took "
+                    f"{state.get('seconds', math.nan):.0f} s on {_machine()}. Rerunning on "
+                    "the same DIR skips finished stages and resumes interrupted ones. Each "
+                    "stage can be rerun alone with the command shown under its figure."),
                Para(f"Fig. 3 case: omega = {FIG3_OMEGA:g}.")]
     md = to_markdown(blocks)
     html_text = to_html(blocks, root, "geardyn: reproduction of the seed paper")
