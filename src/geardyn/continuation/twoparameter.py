@@ -77,7 +77,7 @@ def continue_boundary(
     require(lo <= p0 <= hi, "p0", f"within the range [{lo:g}, {hi:g}]", p0)
     if p_scale is None:
         p_scale = hi - lo
-    stability = _stability(stability)
+    stability = _stability(stability, family)
     cond = condition(kind, detail)
     prob = BoundaryProblem(family, cond, p_scale)
     Y0 = np.concatenate([np.asarray(A0, dtype=float).ravel(), [float(W0)]])
@@ -111,8 +111,13 @@ def continue_boundary(
                          tuple(c2.deduplicate(found)), closed, tuple(reasons), start, status)
 
 
-def _stability(stability):
+def _stability(stability, family=None):
+    """The stability function of ``True``: the family's own (``family.stability``: a
+    shooting family's exact multipliers) or the exact Floquet multipliers of an HB solution."""
     if stability is True:
+        own = getattr(family, "stability", None)
+        if own is not None:
+            return own
         from geardyn.stability.floquet import floquet
 
         return floquet
@@ -283,7 +288,7 @@ def trace_isola(
 
     lo, hi = sorted(float(v) for v in W_range)
     prob = family.problem(p)
-    stab = _stability(stability)
+    stab = _stability(stability, family)
     opts = options or default_options(lo, hi, max_points=max_points)
     first = start_point(Continuation(prob, A0, W0, opts, stability=stab, n_dof=family.n_dof),
                         np.asarray(A0, dtype=float).ravel(), W0, where=f"isola at p={p:.6g}")
