@@ -276,7 +276,7 @@ def test_curves_none_is_the_chart_alone(map_run):
     (["--grid", "0x3"], "--grid"),
     (["--grid", "4"], "--grid"),
     (["--curves", "fold,cusp"], "--curves"),
-    (["--solver", "shooting"], "--solver shooting: the shooting solver is not available yet"),
+    (["--solver", "shoot"], "--solver: one of hb, shooting (got 'shoot')"),
     (["--solver", "collocation"], "--solver"),
     (["--integrator", "rk4"], "--integrator"),
     (["--curves", "none", "--no-grid"], "--curves none: nothing to compute"),

@@ -83,8 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="boundary kinds to trace: fold, pd, ns, grazing (comma separated; "
                    "default all), or none (the regime chart alone)")
     s.add_argument("--solver", default="hb", metavar="hb|shooting",
-                   help="periodic solver of the boundary curves (default hb; shooting: not "
-                   "available yet)")
+                   help="periodic solver of the boundary curves (default hb; shooting: exact "
+                   "orbits on the exact Poincare map, time-invariant element stiffness only)")
     s.add_argument("--starts", metavar="K", type=common.positive_int, default=3,
                    help="parameter values (inside the range) whose frequency branches give "
                    "the start points (count; default 3)")
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from geardyn.studies.maps import check_options, resolve_options
 
     problem = common.resolve_problem(args)
-    common.warn_risky(problem, harmonic_balance=True)
+    common.warn_risky(problem, harmonic_balance=args.solver.strip() == "hb")
     o = resolve_options(problem, options(args))
     check_options(problem, o, OPTION_NAMES)  # before the output folder is touched
     identity = {"map": o.identity(), "preset": problem.preset, "problem": problem.document}

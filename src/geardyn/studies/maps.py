@@ -21,8 +21,10 @@ codimension-2 points (``points()`` = ``points.json``), the chart (``map_table()`
 
 Frequencies: ``omega`` is ``w1/w0`` of a gear pair (``W = base_per_omega * omega``) or ``W``
 of a generic system; the parameter is a gear parameter (SI units) or a config key path of a
-generic system (``system.forcing[2].cos``). The solver is harmonic balance; ``solver``
-names it so that shooting plugs in by one entry of :data:`SOLVERS`.
+generic system (``system.forcing[2].cos``). The solver (:data:`SOLVERS`) is harmonic
+balance (``hb``) or shooting on the exact Poincare map (``shooting``: start branches by
+shooting continuation, curves by :class:`~geardyn.continuation.shooting_family.ShootingFamily`,
+every point an exact orbit; needs time-invariant element stiffness).
 """
 
 from __future__ import annotations
@@ -56,14 +58,13 @@ NAMES = {"param": "param", "start": "start", "stop": "stop", "omega_from": "omeg
          "starts": "starts", "integrator": "integrator", "max_points": "max_points"}
 
 
-def _hb_family(problem: Any, param: str, p_range: tuple[float, float] | None = None) -> Any:
-    """The harmonic-balance family of ``problem`` over ``param`` (systems built by
+def _family_builder(problem: Any, param: str, p_range: tuple[float, float] | None = None
+                    ) -> Callable[[float], Any]:
+    """``value -> System`` of ``problem`` over ``param`` (systems built by
     :func:`~geardyn.studies.parameters.builder`; for a gear parameter the system is affine in,
     interpolated over ``p_range``: :func:`~geardyn.studies.parameters.affine_builder`)."""
-    from geardyn.continuation.family import HBFamily
     from geardyn.studies.parameters import affine_builder, builder
 
-    hbo = problem.hb_options()
     build = builder(problem, param)
     if problem.gear is not None and p_range is not None:
         pair = problem.gear.pair
@@ -73,7 +74,39 @@ def _hb_family(problem: Any, param: str, p_range: tuple[float, float] | None = N
 
 
         build = affine_builder(build, *p_range, check=check) or build
-    return HBFamily(build, problem.basis(), hbo.method, hbo.aft_samples)
+    return build
+
+
+def _hb_family(problem: Any, param: str, p_range: tuple[float, float] | None = None) -> Any:
+    """The harmonic-balance family of ``problem`` over ``param``
+    (:class:`~geardyn.continuation.family.HBFamily`; systems by :func:`_family_builder`)."""
+    from geardyn.continuation.family import HBFamily
+
+    hbo = problem.hb_options()
+    return HBFamily(_family_builder(problem, param, p_range), problem.basis(), hbo.method,
+                    hbo.aft_samples)
+
+
+def _shooting_family(problem: Any, param: str, p_range: tuple[float, float] | None = None,
+                     solver_name: str = "solver") -> Any:
+    """The shooting family of ``problem`` over ``param``
+    (:class:`~geardyn.continuation.shooting_family.ShootingFamily`: exact orbits of
+    ``problem.solver.subharmonic`` base periods, systems by :func:`_family_builder`, the
+    velocity scale of the problem's own system for every parameter value). A system with
+    time-varying element stiffness is a one-line :class:`ConfigError` naming
+    ``solver_name``."""
+    from geardyn.continuation.shooting_family import ShootingFamily
+    from geardyn.integrate.exact import require_time_invariant
+    from geardyn.shooting.problem import default_velocity_scale
+    from geardyn.studies.steady import shooting_options
+
+    what, other = f"{solver_name} shooting", f"{solver_name} hb"
+    require_time_invariant(problem.system, what, other)
+    return ShootingFamily(_family_builder(problem, param, p_range),
+                          periods=problem.solver.subharmonic,
+                          options=shooting_options(problem).exact,
+                          velocity_scale=default_velocity_scale(problem.system),
+                          what=what, other=other)
 
 
 def variant_check(pair: Any, name: str, value: float) -> None:
@@ -86,12 +119,10 @@ def variant_check(pair: Any, name: str, value: float) -> None:
     _check(key, _typed(key, value))
 
 
-#: solver name -> family builder ``(problem, param, parameter range) -> family`` (a shooting
-#: family plugs in here: one entry)
-SOLVERS: dict[str, Callable[..., Any]] = {"hb": _hb_family}
+#: solver name -> family builder ``(problem, param, parameter range) -> family``
+SOLVERS: dict[str, Callable[..., Any]] = {"hb": _hb_family, "shooting": _shooting_family}
 #: solvers announced but not in this build
-PLANNED_SOLVERS = {"shooting": "the shooting solver is not available yet (it lands from "
-                               "another branch); use --solver hb"}
+PLANNED_SOLVERS: dict[str, str] = {}
 
 
 # -- options -------------------------------------------------------------------------------------
@@ -212,6 +243,10 @@ def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = No
     if o.solver not in SOLVERS:
         raise ConfigError(f"{n['solver']}: one of {', '.join([*SOLVERS, *PLANNED_SOLVERS])} "
                           f"(got {o.solver!r})")
+    if o.solver == "shooting":  # the exact map needs time-invariant element stiffness
+        from geardyn.integrate.exact import require_time_invariant
+
+        require_time_invariant(problem.system, f"{n['solver']} shooting", f"{n['solver']} hb")
     if not (isinstance(o.starts, int) and o.starts >= 1):
         raise ConfigError(f"{n['starts']}: must be an integer >= 1 (got {o.starts!r})")
     if not (isinstance(o.max_points, int) and o.max_points >= 2):
@@ -224,10 +259,14 @@ def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = No
     maps = []
     for v in (o.start, o.stop):
         try:
-            maps.append(variant(problem, {o.param: v})[1])
+            system_v, fmap_v = variant(problem, {o.param: v})
         except ConfigError as exc:
             raise ConfigError(f"{n['start'] if v == o.start else n['stop']} {v:g}: {exc}"
                               ) from None
+        if o.solver == "shooting":  # (the parameter may be a stiffness variation)
+            require_time_invariant(system_v, f"{n['solver']} shooting at {o.param} = {v:g}",
+                                   f"{n['solver']} hb")
+        maps.append(fmap_v)
     if maps[0].base_per_omega != maps[1].base_per_omega:
         raise ConfigError(f"{n['param']} {o.param}: the range changes the base frequency "
                           f"(the torque fluctuation switches on or off); keep both ends on one "
@@ -560,7 +599,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     ``problem``: a :class:`~geardyn.io.config.Problem`, :class:`~geardyn.GearPair`,
     :class:`~geardyn.System` or preset name. ``grid = (N, M)`` (``None``: the curves only);
     ``curves``: kinds among fold, period_doubling (pd), neimark_sacker (ns), grazing;
-    ``solver``: ``hb`` (``shooting`` is announced, not available yet); ``chains``, ``settings``,
+    ``solver``: ``hb`` or ``shooting`` (exact orbits; time-invariant element stiffness only);
+    ``chains``, ``settings``,
     ``classify_options``, ``integrator``, ``omegas_per_chunk``: the chart
     (:class:`~geardyn.studies.chart.ChartPlan`; the integrator defaults to exact whenever the
     element stiffness is time-invariant).
@@ -669,7 +709,6 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
                       status: Callable[[str], None] | None) -> None:
     """Start branches at the start values, a boundary curve from every special point that
     is not on a traced curve yet (into ``result``)."""
-    from geardyn.continuation.frc import default_options, frequency_response
     from geardyn.continuation.twoparameter import (
         boundary_options,
         continue_boundary,
@@ -678,7 +717,6 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     from geardyn.studies.parameters import variant
 
     family = SOLVERS[o.solver](problem, o.param, (o.start, o.stop))
-    hbo, basis = problem.hb_options(), problem.basis()
     lo, hi = sorted((o.start, o.stop))
     fmaps: dict[float, Any] = {}
 
@@ -699,10 +737,7 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
         if status is not None:
             status(f"branch at {o.param} = {p_s:.6g}")
         try:
-            branch = frequency_response(system, W_lo, W_hi, basis, hb_options=hbo,
-                                        options=default_options(W_lo, W_hi,
-                                                                tol=max(hbo.tol, 1e-10),
-                                                                max_points=1500))
+            branch = _start_branch(problem, o.solver, system, W_lo, W_hi)
         except (ConvergenceError, NumericalError, ArithmeticError) as exc:
             result.notes.append(f"start branch at {o.param} = {p_s:.6g}: {exc}")
             continue
@@ -715,7 +750,7 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
             where = f"{sp.kind} at omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}"
             # the special point corrected onto its boundary's own condition (a period doubling
             # located by the multipliers sits within the HB truncation error of it)
-            start = onto_boundary(family, sp.kind, sp.solution.coefficients.ravel(),
+            start = onto_boundary(family, sp.kind, _start_unknowns(family, sp.solution, p_s),
                                   sp.solution.omega, p_s, sp.detail, hi - lo)
             if start is None:
                 result.notes.append(f"{where}: not continued (no point of its boundary "
@@ -751,6 +786,39 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
                     "located": c.located, "status": "located" if c.located else "bracketed",
                     "curve": cid, "curve_kind": c.curve_kind, "W": c.W,
                     "amplitude": c.amplitude, "detail": c.detail})
+
+
+def _start_branch(problem: Any, solver: str, system: Any, W_lo: float, W_hi: float) -> Any:
+    """The frequency branch over ``[W_lo, W_hi]`` whose special points start the curves:
+    harmonic balance (``hb``) or shooting continuation on the exact Poincare map
+    (``shooting``: :func:`geardyn.continuation.shooting.frequency_response`, the settings of
+    ``geardyn frc --solver shooting``)."""
+    from geardyn.continuation.frc import default_options
+
+    if solver == "shooting":
+        from geardyn.continuation.shooting import frequency_response as shooting_response
+        from geardyn.studies.steady import shooting_options
+
+        so = shooting_options(problem)
+        return shooting_response(system, W_lo, W_hi, periods=problem.solver.subharmonic,
+                                 shooting=so,
+                                 options=default_options(W_lo, W_hi, tol=max(so.tol, 1e-11),
+                                                         max_points=1500))
+    from geardyn.continuation.frc import frequency_response
+
+    hbo = problem.hb_options()
+    return frequency_response(system, W_lo, W_hi, problem.basis(), hb_options=hbo,
+                              options=default_options(W_lo, W_hi, tol=max(hbo.tol, 1e-10),
+                                                      max_points=1500))
+
+
+def _start_unknowns(family: Any, solution: Any, p: float) -> np.ndarray:
+    """The family's unknowns of a start branch's solution: a shooting family's (scaled)
+    state at ``tau = 0`` of the orbit, else the HB coefficients."""
+    unknowns = getattr(family, "unknowns", None)
+    if unknowns is not None:
+        return unknowns(solution.state, p)
+    return solution.coefficients.ravel()
 
 
 def _on_traced(family: Any, traced: list[TracedCurve], kind: str, detail: str, start: Any,
