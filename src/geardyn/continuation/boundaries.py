@@ -112,9 +112,12 @@ class Context:
     RAp: np.ndarray  # d(dR/dA)/dp
     h: float  # the (signed) parameter step of the differences
     family: Any
+    central: bool = False  # R_p, RAp (and d_dp) by central differences
 
     def d_dp(self, f: Callable[[float], Any], f0: Any) -> Any:
         """``df/dp`` by the scheme of ``R_p`` (``f0 = f(p)``)."""
+        if self.central:
+            return (f(self.p + self.h) - f(self.p - self.h)) / (2.0 * self.h)
         return (f(self.p + self.h) - f0) / self.h
 
 
@@ -313,13 +316,22 @@ class BoundaryProblem:
         difference (backward at the upper edge of the parameter's valid values): one more
         system per evaluation instead of two. Its O(h) error only slows Newton's
         convergence from quadratic to linear at a rate ~h = 1e-6 per iteration; what the
-        corrector converges to, and every located point, are exact."""
+        corrector converges to, and every located point, are exact. A family with
+        ``central_p_differences`` (shooting: near a grazing the exact map's second
+        derivatives grow like ``1/sqrt(penetration)``, and the forward difference's error
+        with them, down to a rate of 0.1 per iteration) gets central differences (one more
+        system per evaluation; one-sided at an edge of the valid values)."""
         A, W, p = self.split(Y, lam)
         if not (math.isfinite(W) and W > 0):  # a trial beyond W = 0: a failed trial
             raise ConfigError(f"W: must be a finite number > 0 (got {W!r})")
         fam = self.family
         R, RA, RW = fam.evaluate(A, W, p)
         h = P_STEP * max(1.0, abs(p))
+        if getattr(fam, "central_p_differences", False):
+            plus, minus = _try(fam.evaluate, A, W, p + h), _try(fam.evaluate, A, W, p - h)
+            if plus is not None and minus is not None:
+                return Context(A, W, p, R, RA, RW, (plus[0] - minus[0]) / (2.0 * h),
+                               (plus[1] - minus[1]) / (2.0 * h), h, fam, True)
         other = _try(fam.evaluate, A, W, p + h)
         if other is None:
             h = -h

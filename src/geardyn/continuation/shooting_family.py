@@ -82,6 +82,10 @@ class ShootingFamily:
 
     #: the driver's stability function for this family's solutions (exact multipliers)
     stability = staticmethod(floquet_of)
+    #: ``R_p`` and ``d(dR/dA)/dp`` by central differences
+    #: (:meth:`geardyn.continuation.boundaries.BoundaryProblem.context`: near a grazing the
+    #: exact map's second derivatives are large and a forward difference slows Newton down)
+    central_p_differences = True
 
     # -- problems ------------------------------------------------------------------------------
     def system(self, p: float) -> System:
