@@ -250,6 +250,32 @@ def test_period_doubling_curve_has_a_multiplier_at_minus_one():
         assert min(abs(np.array(ref) - W)) < 1e-6 * W
 
 
+def test_fold_curve_passes_a_fold_grazing_corner():
+    """The preloaded oscillator: a fold curve meets a grazing (the contact interval at the
+    rebound flank appears) where the exact map's second derivatives grow without bound. The
+    curve by shooting passes that corner and reaches both ends of the range (before the
+    boundary context's central p-differences it crept at ds ~ 2e-6 into max_points), and
+    on both sides of it passes through the folds of one-parameter shooting continuations."""
+    problem = loads_config(PRELOAD)
+    p_range = (0.1, 0.2)
+    fam = _shooting_family(problem, AMPLITUDE, p_range)
+    build = builder(problem, AMPLITUDE)
+    folds = [s for s in sc.frequency_response(build(0.125), 0.3, 1.2, stability=False
+                                              ).special_points if s.kind == "fold"]
+    sp = min(folds, key=lambda s: abs(s.lam - 0.455))
+    curve = continue_boundary(fam, "fold", fam.unknowns(sp.solution.state, 0.125), sp.lam,
+                              0.125, p_range)
+    assert curve.success and len(curve.points) < 300
+    assert sorted(curve.p[[0, -1]]) == pytest.approx(list(p_range), abs=1e-12)
+    graze = [c for c in curve.codim2 if c.kind == "fold_grazing"]
+    assert graze and 0.105 < graze[0].p < 0.11
+    for f in (0.103, 0.115):  # below and above the corner
+        ref = [s.lam for s in sc.frequency_response(build(f), 0.3, 1.2, stability=False
+                                                    ).special_points if s.kind == "fold"]
+        found = _at(fam, [curve], f)
+        assert found and all(min(abs(np.array(ref) - W)) < 1e-6 * W for W in found)
+
+
 def two_dof(f=0.3, c=0.04):
     """Two grounded masses with a dead zone between them (tests/test_boundaries.py):
     Neimark-Sacker points."""
