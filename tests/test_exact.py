@@ -402,3 +402,47 @@ def test_lyapunov_tangent_is_the_monodromy_power():
     assert growth.size == 200
     mu = np.max(np.abs(np.linalg.eigvals(phi)))
     assert lyap == pytest.approx(math.log(mu) / T, rel=1e-2)
+
+
+def _backlash_chain(n: int, gaps, load: float) -> g.System:
+    """``n`` grounded unit masses, neighbours coupled by dead-zone springs of half gaps
+    ``gaps``, a mean load at DOF 1 (the far links stay in their gaps when it is small)."""
+    K = np.diag(np.full(n, 0.2))
+    els = []
+    for i in range(n - 1):
+        w = np.zeros(n)
+        w[i], w[i + 1] = 1.0, -1.0
+        els.append(g.Backlash(coordinate=w.tolist(), load=w.tolist(), stiffness=1.0,
+                              half_gap=float(gaps[i])))
+    return g.System(mass=np.eye(n).tolist(), damping=(0.05 * np.eye(n)).tolist(),
+                    stiffness=K.tolist(), backlash=els,
+                    forcing=[g.Forcing(0, cos=load, dof=1), g.Forcing(1, cos=0.1, dof=1)])
+
+
+def _static_residual(system: g.System, x: np.ndarray) -> float:
+    from geardyn.integrate._excitation import Excitation, dead_zone
+
+    ex = Excitation.from_system(system, 0.3)
+    u = ex.coord @ x - ex.E0
+    return float(np.max(np.abs(np.array(system.stiffness) @ x
+                               + (ex.load.T * ex.k0) @ dead_zone(u, ex.gap) - ex.F0)))
+
+
+@pytest.mark.parametrize("load", [0.05, 0.4, 3.0])
+def test_static_state_of_many_elements_is_the_equilibrium(load, monkeypatch):
+    """With more elements than the enumeration takes (3^n combinations), the active-set
+    iteration: the equilibrium equations hold to round-off, the exact propagator's kernel and
+    the library agree, and on a small chain the iteration gives the enumeration's state."""
+    from geardyn.integrate import _excitation
+
+    rng = np.random.default_rng(7)
+    big = _backlash_chain(13, rng.uniform(0.05, 0.6, 12), load)
+    x = static_equilibrium(big, 0.3)
+    assert _static_residual(big, x) < 1e-13
+    z = ExactPropagator(big, 0.3).static_state()
+    np.testing.assert_allclose(z[:13], x, rtol=0, atol=1e-13)
+    assert np.all(z[13:] == 0.0)
+    small = _backlash_chain(5, rng.uniform(0.05, 0.6, 4), load)
+    enumerated = static_equilibrium(small, 0.3)
+    monkeypatch.setattr(_excitation, "STATIC_ENUMERATE_MAX", 0)
+    np.testing.assert_allclose(static_equilibrium(small, 0.3), enumerated, rtol=0, atol=1e-13)

@@ -58,20 +58,26 @@ ATTRACTOR_TRANSIENTS = (1, 16, 128, 512)
 
 
 def _attracting_orbit(system: System, omega: float, periods: int):
-    """The exact orbit a cold start begins from: the first stable one the flow from the
-    static state reaches after one of :data:`ATTRACTOR_TRANSIENTS`, else the first converged
-    one (unstable), else ``None``. Shooting converges to unstable orbits too, and a cold
-    start that lands on one where an attractor coexists surprises every user who compares
-    it with a simulation."""
+    """The exact orbit a cold start begins from: the first stable one that shooting finds
+    from the flow of the static state after one of :data:`ATTRACTOR_TRANSIENTS` (one
+    propagator, the flow carried on), else the first converged one (unstable), else
+    ``None``. Shooting converges to unstable orbits too, and a cold start that lands on one
+    where an attractor coexists surprises every user who compares it with a simulation."""
+    from geardyn.integrate.exact import ExactPropagator
     from geardyn.shooting import shoot
-    from geardyn.shooting.newton import ShootingOptions
 
-    first = None
+    try:
+        prop = ExactPropagator(system, omega)
+        z = prop.static_state()
+    except (ArithmeticError, NumericalError):
+        return None
+    first, done = None, 0
     for transient in ATTRACTOR_TRANSIENTS:
         try:
-            orbit = shoot(system, omega, periods=periods, raise_on_failure=False,
-                          options=ShootingOptions(transient_periods=transient,
-                                                  max_transient_periods=transient))
+            z = prop.trajectory(z, (transient - done) * periods, monodromy=False,
+                                events=False).z_end
+            done = transient
+            orbit = shoot(system, omega, periods=periods, initial=z, raise_on_failure=False)
         except (ArithmeticError, NumericalError):
             continue
         if not orbit.converged:

@@ -190,12 +190,77 @@ def gap_rows(crow, L, d, cdrow, ctn):
         ctn[e] = math.sqrt(acc2)
 
 
+#: up to this many nonlinear elements the static state tries every contact combination
+#: (3^n small solves); above, an active-set iteration (each combination's solution sets the
+#: next one's states) that a monotone dead-zone system settles in a few solves
+STATIC_ENUMERATE_MAX = 6
+
+
+@njit(cache=True)
+def _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x):
+    """Solve the static equations of contact states ``s`` into ``x``; the largest violation
+    of those states by ``x`` (``inf`` for a singular system) and the deflection scale."""
+    n = MK.shape[0]
+    ne = ML.shape[0]
+    for i in range(n):
+        b[i] = MF0[i]
+        for j in range(n):
+            A[i, j] = MK[i, j]
+    for e in range(ne):
+        if s[e] == 0:
+            continue
+        for i in range(n):
+            for j in range(n):
+                A[i, j] += ML[e, i] * WC[e, j]
+            b[i] += ML[e, i] * (E0[e] + s[e] * gap[e])
+    # Gaussian elimination with partial pivoting
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[piv, c]):
+                piv = r
+        if A[piv, c] == 0.0:
+            return math.inf, 1.0
+        if piv != c:
+            for j in range(n):
+                A[c, j], A[piv, j] = A[piv, j], A[c, j]
+            b[c], b[piv] = b[piv], b[c]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for j in range(c, n):
+                A[r, j] -= f * A[c, j]
+            b[r] -= f * b[c]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * x[j]
+        x[i] = acc / A[i, i]
+    viol = 0.0
+    umax = 1.0
+    for e in range(ne):
+        if nonlin[e] == 0:
+            continue
+        u = -E0[e]
+        for j in range(n):
+            u += WC[e, j] * x[j]
+        umax = max(umax, abs(u))
+        if s[e] > 0:
+            viol = max(viol, gap[e] - u)
+        elif s[e] < 0:
+            viol = max(viol, u + gap[e])
+        else:
+            viol = max(viol, abs(u) - gap[e])
+    return viol, umax
+
+
 @njit(cache=True)
 def static_state(MK, MF0, ML, WC, E0, gap, nonlin, out):
-    """Equilibrium at rest under the mean loads: for each contact state (nonlinear elements
-    only, base 3) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e
+    """Equilibrium at rest under the mean loads: for a contact state ``s`` (nonlinear elements
+    only) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e
     (E0_e + s_e b_e)`` (all divided by ``M``) and return the first ``x`` consistent with its own
-    states (else the least inconsistent); 1 if one was consistent."""
+    states (else the least inconsistent); 1 if one was consistent. Up to
+    :data:`STATIC_ENUMERATE_MAX` nonlinear elements every state in turn (base 3), above that
+    the active-set iteration from all elements in contact on the loaded flank."""
     n = MK.shape[0]
     ne = ML.shape[0]
     nl = 0
@@ -207,6 +272,39 @@ def static_state(MK, MF0, ML, WC, E0, gap, nonlin, out):
     s = np.empty(ne, dtype=np.int64)
     best = 1e300
     found = 0
+    if nl > STATIC_ENUMERATE_MAX:
+        for e in range(ne):
+            s[e] = 1
+        for _ in range(8 * nl + 8):
+            viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x)
+            if viol <= 1e-12 * umax:
+                for i in range(n):
+                    out[i] = x[i]
+                return 1
+            if viol < best:
+                best = viol
+                for i in range(n):
+                    out[i] = x[i]
+                found = 1
+            if not math.isfinite(viol):
+                break
+            changed = False
+            for e in range(ne):
+                if nonlin[e] == 0:
+                    continue
+                u = -E0[e]
+                for j in range(n):
+                    u += WC[e, j] * x[j]
+                se = 1 if u > gap[e] else (-1 if u < -gap[e] else 0)
+                if se != s[e]:
+                    s[e] = se
+                    changed = True
+            if not changed:
+                break
+        if found == 0:
+            for i in range(n):
+                out[i] = 0.0
+        return 0
     total = 1
     for _ in range(nl):
         total *= 3
@@ -218,58 +316,9 @@ def static_state(MK, MF0, ML, WC, E0, gap, nonlin, out):
             else:
                 s[e] = rem % 3 - 1
                 rem //= 3
-        for i in range(n):
-            b[i] = MF0[i]
-            for j in range(n):
-                A[i, j] = MK[i, j]
-        for e in range(ne):
-            if s[e] == 0:
-                continue
-            for i in range(n):
-                for j in range(n):
-                    A[i, j] += ML[e, i] * WC[e, j]
-                b[i] += ML[e, i] * (E0[e] + s[e] * gap[e])
-        # Gaussian elimination with partial pivoting
-        ok = True
-        for c in range(n):
-            piv = c
-            for r in range(c + 1, n):
-                if abs(A[r, c]) > abs(A[piv, c]):
-                    piv = r
-            if A[piv, c] == 0.0:
-                ok = False
-                break
-            if piv != c:
-                for j in range(n):
-                    A[c, j], A[piv, j] = A[piv, j], A[c, j]
-                b[c], b[piv] = b[piv], b[c]
-            for r in range(c + 1, n):
-                f = A[r, c] / A[c, c]
-                for j in range(c, n):
-                    A[r, j] -= f * A[c, j]
-                b[r] -= f * b[c]
-        if not ok:
+        viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x)
+        if not math.isfinite(viol):
             continue
-        for i in range(n - 1, -1, -1):
-            acc = b[i]
-            for j in range(i + 1, n):
-                acc -= A[i, j] * x[j]
-            x[i] = acc / A[i, i]
-        viol = 0.0
-        umax = 1.0
-        for e in range(ne):
-            if nonlin[e] == 0:
-                continue
-            u = -E0[e]
-            for j in range(n):
-                u += WC[e, j] * x[j]
-            umax = max(umax, abs(u))
-            if s[e] > 0:
-                viol = max(viol, gap[e] - u)
-            elif s[e] < 0:
-                viol = max(viol, u + gap[e])
-            else:
-                viol = max(viol, abs(u) - gap[e])
         if viol <= 1e-12 * umax:
             for i in range(n):
                 out[i] = x[i]

@@ -146,33 +146,63 @@ def contact_state(u: np.ndarray | float, b: float | np.ndarray) -> np.ndarray:
     return np.where(u > b, 1, np.where(u < -b, -1, 0)).astype(np.int64)
 
 
+#: up to this many elements every combination of contact states is tried; above, the
+#: active-set iteration (:func:`static_equilibrium`)
+STATIC_ENUMERATE_MAX = 6
+
+
 def static_equilibrium(system: System, omega: float = 1.0) -> np.ndarray:
     """Equilibrium under the mean forcing and mean offsets (exact, by contact-state search).
 
     Solves ``K x + sum_e load_e k0_e g(w_e . x - E0_e) = F0`` (``F0`` at ``W = omega``; it
-    depends on ``W`` only through harmonic-0 terms with ``omega_power > 0``). Every
-    combination of contact states is tried in turn (``3**n_el`` small linear solves) and
-    the first whose solution is consistent with its own states is returned; if none is (a
-    degenerate system), the least inconsistent one.
+    depends on ``W`` only through harmonic-0 terms with ``omega_power > 0``). Up to
+    :data:`STATIC_ENUMERATE_MAX` elements every combination of contact states is tried in
+    turn (``3**n_el`` small linear solves) and the first whose solution is consistent with
+    its own states is returned; above that, an active-set iteration (from every element in
+    contact on its loaded flank, each solution's own states set the next), which settles a
+    monotone dead-zone system in a few solves where ``3**n_el`` would never end. If no
+    state is consistent (a degenerate system), the least inconsistent one.
     """
     ex = Excitation.from_system(system, omega)
     n, ne = ex.n_dof, ex.n_elements
     K = np.array(system.stiffness)
     if ne == 0:
         return np.linalg.solve(K, ex.F0)
-    best, best_violation = None, np.inf
-    for idx in range(3**ne):
-        s = np.array([(idx // 3**e) % 3 - 1 for e in range(ne)])
+
+    def attempt(s: np.ndarray) -> tuple[np.ndarray | None, float, np.ndarray | None]:
         A = K + sum(abs(s[e]) * ex.k0[e] * np.outer(ex.load[e], ex.coord[e]) for e in range(ne))
         rhs = ex.F0 + sum(abs(s[e]) * ex.k0[e] * ex.load[e] * (ex.E0[e] + s[e] * ex.gap[e])
                           for e in range(ne))
         try:
             x = np.linalg.solve(A, rhs)
         except np.linalg.LinAlgError:
-            continue
+            return None, np.inf, None
         u = ex.coord @ x - ex.E0
         viol = float(np.max(_violation(u, s, ex.gap)))
-        if viol <= 1e-12 * max(1.0, float(np.max(np.abs(u)))):
+        return x, viol / max(1.0, float(np.max(np.abs(u)))), u
+
+    best, best_violation = None, np.inf
+    if ne > STATIC_ENUMERATE_MAX:
+        s = np.ones(ne, dtype=np.int64)
+        for _ in range(8 * ne + 8):
+            x, viol, u = attempt(s)
+            if x is None:
+                break
+            if viol <= 1e-12:
+                return x
+            if viol < best_violation:
+                best, best_violation = x, viol
+            s_new = contact_state(u, ex.gap)
+            if np.array_equal(s_new, s):
+                break
+            s = s_new
+        return best if best is not None else np.zeros(n)
+    for idx in range(3**ne):
+        s = np.array([(idx // 3**e) % 3 - 1 for e in range(ne)])
+        x, viol, _ = attempt(s)
+        if x is None:
+            continue
+        if viol <= 1e-12:
             return x
         if viol < best_violation:
             best, best_violation = x, viol
