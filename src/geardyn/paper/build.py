@@ -98,8 +98,9 @@ def choices(settings: PaperSettings) -> Table:
          f"{BIF_OMEGA:g} and ask whether the seed's regime sequence occurs on any line; the "
          "fold curves hold the families' folds and show where their jumps end (cusps). No "
          "fold curves over (omega, f0): with f0 > 0 the HB base is the rotation (300 "
-         "harmonics), too slow for this run, and the maps' shooting solver is not available "
-         "yet"),
+         "harmonics), too slow for this run; by shooting (map --solver shooting) a first "
+         "try on this preset traced one of the fold curves the Fig. 7(b) curves cross, not "
+         "yet enough for a verdict"),
         ("Poincare section", "once per base period at phase 0 of every excitation",
          "with f0 > 0 the base is the rotation (20 mesh periods): sampling per mesh period "
          "would show 20 points of a periodic orbit and look quasi-periodic"),
