@@ -17,43 +17,8 @@ from geardyn.continuation.twoparameter import crossings
 from geardyn.io.config import loads_config
 from geardyn.io.store import read_csv
 from geardyn.studies.maps import _hb_family
+from oscillators import PRELOAD, SPRING
 
-#: a linear spring stiffened by contact (hardening resonance, hysteresis between two folds)
-SPRING = """
-[system]
-mass = [[1.0]]
-damping = [[0.08]]
-stiffness = [[1.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.25
-"""
-#: a preloaded impact oscillator (no spring; period doubling and chaos)
-PRELOAD = """
-[system]
-mass = [[1.0]]
-damping = [[0.12]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.15
-"""
 FORCE = "system.forcing[1].cos"
 SETTINGS = RecordSettings(transient=200, record=40)
 

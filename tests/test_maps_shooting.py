@@ -20,44 +20,8 @@ from geardyn.io.config import loads_config
 from geardyn.io.store import read_csv
 from geardyn.studies.maps import _hb_family, _shooting_family
 from geardyn.studies.parameters import builder
+from oscillators import PRELOAD, SPRING
 
-#: the SPRING oscillator of tests/test_maps.py: x'' + 0.08 x' + x + g(x) = f cos(W tau)
-#: (contact stiffens the spring: a hardening resonance with two folds, a cusp)
-SPRING = """
-[system]
-mass = [[1.0]]
-damping = [[0.08]]
-stiffness = [[1.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.25
-"""
-#: the preloaded impact oscillator of tests/test_maps.py (period doubling)
-PRELOAD = """
-[system]
-mass = [[1.0]]
-damping = [[0.12]]
-stiffness = [[0.0]]
-[[system.backlash]]
-coordinate = [1.0]
-load = [1.0]
-stiffness = 1.0
-half_gap = 1.0
-[[system.forcing]]
-dof = 1
-harmonic = 0
-cos = 0.2
-[[system.forcing]]
-dof = 1
-harmonic = 1
-cos = 0.15
-"""
 FORCE = "system.forcing[1].cos"
 AMPLITUDE = "system.forcing[2].cos"
 RANGE = (0.05, 0.4)

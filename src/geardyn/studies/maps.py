@@ -613,7 +613,6 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     what the curve stage is doing. Bad input raises :class:`~geardyn.errors.ConfigError`;
     Ctrl-C / SIGTERM return what finished (status ``interrupted``).
     """
-    from geardyn.analysis.recording import default_integrator
     from geardyn.io.config import as_problem
 
     problem = as_problem(problem)
@@ -621,10 +620,10 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
                                 (names or {}).get("curves", "curves")))
     o = MapOptions(str(param).strip(), float(start), float(stop), float(omega_from),
                    float(omega_to), None if grid is None else tuple(int(k) for k in grid),
-                   curves, str(solver), int(starts), tuple(chains),
-                   integrator or default_integrator(problem.system),
+                   curves, str(solver), int(starts), tuple(chains), integrator,
                    settings or RecordSettings(), classify_options or ClassifyOptions(),
                    int(max_points), omegas_per_chunk)
+    o = resolve_options(problem, o)
     check_options(problem, o, names)
     from geardyn.sweeps.progress import LiveStatus, Progress
 
