@@ -247,6 +247,10 @@ def test_curves_none_is_the_chart_alone(map_run):
     (["--curves", "none", "--no-grid"], "--curves none: nothing to compute"),
     (["--omega-to", "0.8"], "--omega-to"),
     (["--to", "0.05"], "--to"),
+    (["--start-values", "0.2,0.5"], "--start-values: each value within [0.05, 0.4] (got 0.5)"),
+    (["--start-values", "a"], "--start-values"),
+    (["--start-max-step", "0"], "--start-max-step"),
+    (["--max-curves", "0"], "--max-curves"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, extra, needle):
     config = tmp_path / "spring.toml"
@@ -368,3 +372,27 @@ def test_isola_birth_is_a_small_closed_branch_on_its_side_only():
 
 def BASIS_OF(problem):  # noqa: N802 - a helper of the test above
     return problem.basis()
+
+
+def test_max_curves_keeps_the_sweeps_jumps_first(spring_map):
+    """``start_at`` / ``max_curves``: one start branch at a given forcing, one curve. The
+    spring's two folds (both sweep jumps: the first and last along the branch) lie on one
+    fold curve (they merge in a cusp), so one curve holds both, the same as the unbounded
+    map's; the grazing points it leaves are said in the notes."""
+    problem, full = spring_map
+    one = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, grid=None,
+                        curves=["fold", "grazing"], start_at=[0.3], max_curves=1,
+                        start_max_step=0.01)
+    assert one.success and len(one.curves) == 1
+    kept = one.curves[0]
+    assert kept.source[FORCE] == 0.3 and kept.curve.kind == "fold"
+    folds = _crossings(problem, full, "fold", 0.3)
+    W_kept = sorted(float(q.A[-1]) for q in crossings(_hb_family(problem, FORCE), kept.curve,
+                                                       0.3))
+    assert len(folds) == 2
+    np.testing.assert_allclose(W_kept, folds, rtol=0, atol=1e-7)
+    assert any(n.startswith("max_curves 1 reached:") for n in one.notes), one.notes
+    # unbounded from the same start: the fold curve and the grazing curves, no such note
+    every = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, grid=None,
+                          curves=["fold", "grazing"], start_at=[0.3])
+    assert len(every.curves) > 1 and not any("max_curves" in n for n in every.notes)

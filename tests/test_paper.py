@@ -33,7 +33,8 @@ def test_every_stage_writes_its_figure_and_data(paper_dir):
         manifest = json.loads((out / stage.key / "run.json").read_text())
         assert manifest["status"] == "complete"
         data = {"compare": "compare.csv", "frc": "frc.csv", "bifurcation": "motion.csv",
-                "map": "map.csv", "timing": "timing.csv", "sweep": "sweep.csv"}[stage.kind]
+                "map": "map.csv" if stage.call.get("grid") else "curves.csv",
+                "timing": "timing.csv", "sweep": "sweep.csv"}[stage.kind]
         assert (out / stage.key / data).is_file()
         nc = list((out / stage.key).glob("*.nc"))  # every stage has its dataset
         assert nc, stage.key
@@ -299,6 +300,22 @@ def test_fold_map_claim_reads_where_the_jumps_end(tmp_path):
     write(2.5, "e0")
     c = C.fold_map_claim("F", "e0", tmp_path, (0.5, 1.0, 2.0))
     assert c.verdict == C.NOT and "persist" in c.found, c.found
+    # a bounded map (map --max-curves): the traced folds ending says at most qualitatively
+    write(2.5)
+    rec = json.loads((tmp_path / "points.json").read_text())
+    rec["notes"] = ["max_curves 1 reached: 3 special point(s) of the start branches not "
+                    "followed"]
+    (tmp_path / "points.json").write_text(json.dumps(rec))
+    c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
+    assert c.verdict == C.QUALITATIVE and "may persist" in c.found, c.found
+    # ... and a traced fold crossing every line to the map's end: not, with the curve named
+    write(5.0)
+    rec = json.loads((tmp_path / "points.json").read_text())
+    rec["notes"] = ["max_curves 2 reached: 3 special point(s) of the start branches not "
+                    "followed"]
+    (tmp_path / "points.json").write_text(json.dumps(rec))
+    c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
+    assert c.verdict == C.NOT and "fold-1 crosses every line from c0 = 0.5 to 5" in c.found
 
 
 def test_family_claim_direction_matters():
@@ -353,11 +370,12 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
             assert args.max_step == c.get("max_step")
             assert (args.solver or "hb") == c.get("solver", "hb")
         elif stage.kind == "map":
-            assert (args.param, args.start, args.stop, args.omega_from, args.omega_to) == (
-                c["param"], c["start"], c["stop"], c["omega_from"], c["omega_to"])
-            assert args.grid == tuple(c["grid"]) and args.curves == c["curves"]
-            assert (args.transient, args.record, args.jobs) == (c["transient"], c["record"],
-                                                                c.get("jobs"))
+            from geardyn.cli import map as map_cli
+            from geardyn.paper.run import map_options
+
+            # the same inputs, field by field (the curves' starts and bounds included)
+            assert map_cli.options(args).identity() == map_options(c).identity(), stage.key
+            assert args.jobs == c.get("jobs")
         else:
             assert (args.param, args.start, args.stop, args.steps) == (
                 c["param"], c["start"], c["stop"], c["steps"])

@@ -56,6 +56,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def float_list(text: str) -> tuple[float, ...]:
+    """Finite numbers ``V1,V2,...`` (at least one)."""
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be numbers V1,V2,... (got {text!r})") from None
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"must be finite numbers V1,V2,... (got {text!r})")
+    return vals
+
+
 # -- help texts --------------------------------------------------------------------------------
 
 UNITS_HELP = """\

@@ -56,16 +56,6 @@ def _family(text: str) -> tuple[str, list[float]]:
     return name, vals
 
 
-def _values(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be numbers V1,V2,... (got {text!r})") from None
-    if not vals or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"must be finite numbers V1,V2,... (got {text!r})")
-    return vals
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--from", dest="start", metavar="W1", type=common.finite_float,
                         required=True, help="start of the range (omega, dimensionless; or the "
@@ -94,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--period-doubling", action="store_true",
                         help="at every located period-doubling point, switch to the period-2 "
                         "branch (base frequency W/2) and continue it (rows with period = 2)")
-    parser.add_argument("--at", metavar="V1,V2,...", type=_values,
+    parser.add_argument("--at", metavar="V1,V2,...", type=common.float_list,
                         help="solve every crossing of the traced curves with these values of "
                         "the continuation parameter (omega, or --param's unit): all coexisting "
                         "solutions found there, with the Floquet moduli, in at.csv")

@@ -51,7 +51,9 @@ EPILOG = common.parameter_help()
 OPTION_NAMES = {"param": "--param", "start": "--from", "stop": "--to",
                 "omega_from": "--omega-from", "omega_to": "--omega-to", "grid": "--grid",
                 "curves": "--curves", "solver": "--solver", "starts": "--starts",
-                "integrator": "--integrator", "max_points": "--max-points"}
+                "integrator": "--integrator", "max_points": "--max-points",
+                "start_at": "--start-values", "start_max_step": "--start-max-step",
+                "max_curves": "--max-curves"}
 
 
 def _grid(text: str) -> tuple[int, int]:
@@ -88,6 +90,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--starts", metavar="K", type=common.positive_int, default=3,
                    help="parameter values (inside the range) whose frequency branches give "
                    "the start points (count; default 3)")
+    s.add_argument("--start-values", metavar="V1,V2,...", type=common.float_list,
+                   default=None, help="the parameter values of the start branches, instead "
+                   "of --starts evenly spaced ones (each within [--from, --to])")
+    s.add_argument("--start-max-step", metavar="DS", type=common.positive_float,
+                   default=None, help="largest arclength step of the start branches "
+                   "(default: frc's, the window / 60; smaller passes superharmonic wiggles "
+                   "without crawling)")
+    s.add_argument("--max-curves", metavar="K", type=common.positive_int, default=None,
+                   help="bound on the boundary curves traced, started from the special "
+                   "points of largest amplitude first (default: no bound)")
     s.add_argument("--max-points", metavar="N", type=common.positive_int, default=600,
                    help="bound on the points of a boundary curve, each way (default 600)")
     bif.add_record_options(parser)
@@ -106,7 +118,9 @@ def options(args: argparse.Namespace) -> Any:
                       integrator=args.integrator,
                       settings=bif.record_settings(args),
                       classify=bif.classify_options(args), max_points=args.max_points,
-                      omegas_per_chunk=args.chunk_size)
+                      omegas_per_chunk=args.chunk_size,
+                      start_at=None if args.start_values is None else tuple(args.start_values),
+                      start_max_step=args.start_max_step, max_curves=args.max_curves)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -141,7 +155,9 @@ def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
                                 starts=o.starts, integrator=o.integrator,
                                 settings=o.settings, classify_options=o.classify,
                                 max_points=o.max_points,
-                                omegas_per_chunk=o.omegas_per_chunk, executor=ex, store=store,
+                                omegas_per_chunk=o.omegas_per_chunk, start_at=o.start_at,
+                                start_max_step=o.start_max_step, max_curves=o.max_curves,
+                                executor=ex, store=store,
                                 progress=args.progress, on_chunk=ticker,
                                 names=OPTION_NAMES)
         if result.status.value in ("interrupted", "lost"):

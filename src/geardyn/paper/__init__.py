@@ -35,6 +35,11 @@ FOLD_MAPS = {"c0": (0.2, 5.0), "e0": (0.05, 1.0)}
 #: BIF_F0 for c0 and e0) over a band of omega around BIF_OMEGA; f0 from 0.1 (at f0 = 0 the
 #: base period changes, so a chart cannot cross it)
 REGIME_MAPS = {"c0": (0.05, 3.0), "e0": (0.02, 1.5), "f0": (0.1, 4.0)}
+#: the fold curves over (omega, f0): f0 range (the regime chart's), the start branch's
+#: omega window (from the upper branch below the resonance to past its jump) and its f0
+F0_FOLD_MAP = (0.1, 4.0)
+F0_FOLD_OMEGA = (0.28, 0.36)
+F0_FOLD_START = 1.0
 MAP_OMEGA = (0.3, 0.6)
 
 
@@ -86,6 +91,11 @@ class PaperSettings:
         """Largest arclength step of the Fig. 7(b) shooting curves (state and W share the
         arclength; the default range/60 crawls through the wiggles)."""
         return 0.05
+
+    @property
+    def f0_map_curves(self) -> int:
+        """Fold curves over (omega, f0): the up-sweep jump's (quick), and the down-sweep's."""
+        return 1 if self.quick else 2
 
     @property
     def fold_map_grid(self) -> tuple[int, int]:
@@ -198,6 +208,7 @@ def stages(settings: PaperSettings) -> list[Stage]:
                 {"preset": "paper", "family": (name, FAMILIES[name]), "start": lo,
                  "stop": hi, "max_points": 4000, "max_step": settings.f0_max_step,
                  "solver": "shooting"}))
+            out.append(_fold_map_f0_stage(settings, jobs))
             out.append(Stage(
                 "fig7b_sweep", "Fig. 7(b) (cross-check)", f"Up- and down-sweeps of Newmark "
                 f"time integration for f0 = {values.replace(',', ', ')} (preset paper, omega "
@@ -257,5 +268,35 @@ def _fold_map_stage(name: str, number: int, settings: PaperSettings, jobs: list[
         settings.fold_map_grid, settings.map_curves, {}, settings, jobs)
 
 
-__all__ = ["BIF_F0", "BIF_OMEGA", "FAMILIES", "FOLD_MAPS", "MAP_OMEGA", "REGIME_MAPS",
+def _fold_map_f0_stage(settings: PaperSettings, jobs: list[str]) -> Stage:
+    """Fold curves over (omega, f0) by shooting from the jumps of the Fig. 7(b) curve at
+    f0 = 1 (the folds where a full up- and down-sweep jump): does a jump end as f0 grows?
+    The superharmonic wiggles' folds (dozens, short curves between cusps and grazing
+    corners) are not followed (``--max-curves``); the curves only (the chart of the plane is
+    Fig. 7(a)'s map)."""
+    lo, hi = F0_FOLD_MAP
+    w_lo, w_hi = F0_FOLD_OMEGA
+    n = settings.f0_map_curves
+    argv = ("map", "--preset", "paper", "--param", "f0", "--from", f"{lo:g}", "--to",
+            f"{hi:g}", "--omega-from", f"{w_lo:g}", "--omega-to", f"{w_hi:g}", "--no-grid",
+            "--curves", "fold", "--solver", "shooting", "--start-values", f"{F0_FOLD_START:g}",
+            "--start-max-step", f"{settings.f0_max_step:g}", "--max-curves", str(n),
+            "--transient", str(settings.bif_periods[0]), "--record",
+            str(settings.bif_periods[1]), *jobs)
+    return Stage(
+        "fig7b_map_f0", "Fig. 7(b) (map)",
+        f"Fold curves over (omega, f0) by shooting continuation of the exact orbits (preset "
+        f"paper, f0 {lo:g} to {hi:g}), from the {'jump' if n == 1 else f'{n} jumps'} of the "
+        f"f0 = {F0_FOLD_START:g} curve: the jumps of the Fig. 7(b) curves are their crossings "
+        f"with the lines of constant f0", argv, "map.png", "map", {"param": "f0"},
+        {"preset": "paper", "sets": {}, "param": "f0", "start": lo, "stop": hi,
+         "omega_from": w_lo, "omega_to": w_hi, "grid": None, "curves": "fold",
+         "solver": "shooting", "start_at": [F0_FOLD_START],
+         "start_max_step": settings.f0_max_step, "max_curves": n,
+         "transient": settings.bif_periods[0], "record": settings.bif_periods[1],
+         "jobs": settings.jobs})
+
+
+__all__ = ["BIF_F0", "BIF_OMEGA", "F0_FOLD_MAP", "F0_FOLD_OMEGA", "F0_FOLD_START", "FAMILIES",
+           "FOLD_MAPS", "MAP_OMEGA", "REGIME_MAPS",
            "PaperSettings", "Stage", "stages"]

@@ -14,6 +14,9 @@ from geardyn.paper import (
     BIF_F0,
     BIF_OMEGA,
     BIF_RANGES,
+    F0_FOLD_MAP,
+    F0_FOLD_OMEGA,
+    F0_FOLD_START,
     FAMILIES,
     FIG3_OMEGA,
     FOLD_MAPS,
@@ -93,14 +96,18 @@ def choices(settings: PaperSettings) -> Table:
          f"three chains, exact integrator); fold curves over (omega, c0) and (omega, e0) at "
          f"f0 = 0 (c0 {FOLD_MAPS['c0'][0]:g} to {FOLD_MAPS['c0'][1]:g}, e0 "
          f"{FOLD_MAPS['e0'][0]:g} to {FOLD_MAPS['e0'][1]:g}) over a "
-         f"{settings.fold_map_grid[0]} x {settings.fold_map_grid[1]} chart",
+         f"{settings.fold_map_grid[0]} x {settings.fold_map_grid[1]} chart; fold curves "
+         f"over (omega, f0), f0 {F0_FOLD_MAP[0]:g} to {F0_FOLD_MAP[1]:g}, by shooting from "
+         f"the {settings.f0_map_curves} sweep jump(s) of the f0 = {F0_FOLD_START:g} curve "
+         f"(omega {F0_FOLD_OMEGA[0]:g} to {F0_FOLD_OMEGA[1]:g}), no chart",
          "the charts hold the bifurcation diagrams as their line omega = "
          f"{BIF_OMEGA:g} and ask whether the seed's regime sequence occurs on any line; the "
-         "fold curves hold the families' folds and show where their jumps end (cusps). No "
-         "fold curves over (omega, f0): with f0 > 0 the HB base is the rotation (300 "
-         "harmonics), too slow for this run; by shooting (map --solver shooting) a first "
-         "try on this preset traced one of the fold curves the Fig. 7(b) curves cross, not "
-         "yet enough for a verdict"),
+         "fold curves hold the families' folds and show where their jumps end (cusps). Over "
+         "(omega, f0) the HB base is the rotation (300 harmonics), too slow, so the fold "
+         "curves are exact-orbit shooting curves; the curves there have dozens of "
+         "superharmonic-wiggle folds that end within about 0.1 in f0 at cusps and grazing "
+         "corners, so only the folds where a full up- and down-sweep jump are followed "
+         "(map --max-curves): the verdict asks whether those jumps end"),
         ("Poincare section", "once per base period at phase 0 of every excitation",
          "with f0 > 0 the base is the rotation (20 mesh periods): sampling per mesh period "
          "would show 20 points of a periodic orbit and look quasi-periodic"),

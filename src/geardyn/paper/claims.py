@@ -514,7 +514,9 @@ def fold_crossings(curves: dict[str, list[tuple[float, float]]], p: float,
     out = []
     for pts in curves.values():
         for (w0, p0), (w1, p1) in zip(pts, pts[1:], strict=False):
-            if (p0 - p) * (p1 - p) <= 0 and p0 != p1:
+            # half-open, so that a curve passing through a point exactly at p (its start
+            # point, at a family value) counts once
+            if min(p0, p1) <= p < max(p0, p1):
                 w = w0 + (p - p0) / (p1 - p0) * (w1 - w0)
                 if window[0] <= w <= window[1]:
                     out.append(w)
@@ -522,7 +524,7 @@ def fold_crossings(curves: dict[str, list[tuple[float, float]]], p: float,
 
 
 #: the side on which the seed says the jumps go away (c0 up, e0 down)
-VANISH = {"c0": +1, "e0": -1}
+VANISH = {"c0": +1, "e0": -1, "f0": +1}
 
 
 def fold_map_claim(figure: str, name: str, directory: Path, family: tuple[float, ...]
@@ -552,10 +554,22 @@ def fold_map_claim(figure: str, name: str, directory: Path, family: tuple[float,
     cusp_text = "; ".join(f"{c['kind']} at {name} = {c[name]:.4g}, omega {c['omega']:.4f} "
                           f"({c['status']}, {c['curve']})" for c in cusps) or "none"
     gone = next((i for i in range(len(scan) - 1) if all(n == 0 for n in counts[i:])), None)
+    # a map whose curves were bounded (map --max-curves) counts the traced folds only
+    skipped = [n for n in rec.get("notes", []) if "max_curves" in n]
     found = (f"{len(curves)} fold curve(s) over {name} in [{lo:g}, {hi:g}], omega in "
-             f"[{window[0]:g}, {window[1]:g}]; folds of the frequency curve at "
+             f"[{window[0]:g}, {window[1]:g}]"
+             + (f" ({'; '.join(skipped)})" if skipped else "")
+             + "; folds of the frequency curve at "
              + ", ".join(f"{name} = {v:g}: {n_at[v]}" for v in family)
+             + (" (on the traced curves)" if skipped else "")
              + f"; where folds end (cusps, isola births/deaths): {cusp_text}. ")
+    # the curves that cross both the start line and the last scanned line: their jumps persist
+    through = {k: [w for w, q in pts if min(start, scan[-1]) <= q <= max(start, scan[-1])]
+               for k, pts in curves.items()
+               if fold_crossings({k: pts}, start, window)
+               and fold_crossings({k: pts}, scan[-1], window)}
+    persist = "; ".join(f"{k} crosses every line from {name} = {start:g} to {end:g} (omega "
+                        f"{min(ws):.4f} to {max(ws):.4f})" for k, ws in through.items() if ws)
     if counts[0] == 0:
         verdict = NOT
         found += f"No fold at {name} = {start:g}: no jump to vanish."
@@ -566,19 +580,26 @@ def fold_map_claim(figure: str, name: str, directory: Path, family: tuple[float,
                   + (f" (the {near['kind']} at {near[name]:.4g}, {near['status']})"
                      if near else "")
                   + f"; no fold beyond it up to {name} = {end:g}.")
-        verdict = REPRODUCED
+        # with curves left untraced, a fold of theirs may still persist
+        verdict = QUALITATIVE if skipped else REPRODUCED
+        if skipped:
+            found += " Folds not traced may persist."
     else:
         shrink = counts[-1] < counts[0]
         found += (f"Jumps persist to the map's end ({name} = {end:g}: {counts[-1]} folds, "
-                  f"{counts[0]} at {name} = {start:g}).")
-        verdict = QUALITATIVE if shrink else NOT
+                  f"{counts[0]} at {name} = {start:g})"
+                  + (f": {persist}" if persist else "") + ".")
+        # fewer folds at the end says something only when every fold was traced
+        verdict = QUALITATIVE if shrink and not skipped else NOT
     seed = {"c0": "increasing c0 removes the jumps and the multiple solutions",
-            "e0": "decreasing e0 removes the jumps and the coexistence"}[name]
+            "e0": "decreasing e0 removes the jumps and the coexistence",
+            "f0": "increasing f0 removes the jumps (nearly linear)"}[name]
     rule = (f"folds of the frequency curve at each {name} = crossings of the continued fold "
             f"curves; reproduced when every fold is gone from some {name} on toward the "
             f"seed's side ({'up' if side > 0 else 'down'} from {start:g}) inside the map; "
             "qualitatively when there are fewer folds at the map's end than at the start; "
-            "else not")
+            "else not. A map with untraced special points (--max-curves) counts its traced "
+            "folds only: at most qualitatively when they all end, not when one persists")
     return Claim(figure, seed + " (the fold curves)", found, verdict, rule)
 
 

@@ -174,22 +174,32 @@ def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: li
     print("\n".join(result.report()))
 
 
+def map_options(c: dict[str, Any]) -> Any:
+    """The :class:`~geardyn.studies.maps.MapOptions` of a map stage's call."""
+    from geardyn.analysis.poincare import RecordSettings
+    from geardyn.studies.maps import MapOptions, parse_curves
+
+    return MapOptions(
+        c["param"], float(c["start"]), float(c["stop"]), float(c["omega_from"]),
+        float(c["omega_to"]), tuple(c["grid"]) if c.get("grid") else None,
+        parse_curves(c["curves"]), solver=c.get("solver", "hb"),
+        settings=RecordSettings(transient=c["transient"], record=c["record"]),
+        start_at=tuple(c["start_at"]) if c.get("start_at") else None,
+        start_max_step=c.get("start_max_step"), max_curves=c.get("max_curves"))
+
+
 def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
               force: bool) -> None:
     """The maps behind Figs. 5-7: :func:`geardyn.studies.maps.map` into ``sub`` (the chart's
     chunks saved as they finish: an interrupted stage resumes)."""
-    from geardyn.analysis.poincare import RecordSettings
-    from geardyn.studies.maps import MapOptions, check_options, parse_curves, resolve_options
+    from geardyn.studies.maps import check_options, resolve_options
     from geardyn.studies.maps import map as regime_map
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.store import ChunkStore
 
     problem = _problem(stage.call)
     c = stage.call
-    o = resolve_options(problem, MapOptions(
-        c["param"], float(c["start"]), float(c["stop"]), float(c["omega_from"]),
-        float(c["omega_to"]), tuple(c["grid"]), parse_curves(c["curves"]),
-        settings=RecordSettings(transient=c["transient"], record=c["record"])))
+    o = resolve_options(problem, map_options(c))
     check_options(problem, o)
     out = _output(sub, "map", argv, {"map": o.identity(), "preset": problem.preset,
                                      "problem": problem.document}, force)
@@ -197,8 +207,10 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
     try:
         with out.guard():
             result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
-                                grid=o.grid, curves=o.curves, integrator=o.integrator,
-                                settings=o.settings, executor=ex,
+                                grid=o.grid, curves=o.curves, solver=o.solver,
+                                integrator=o.integrator, settings=o.settings,
+                                start_at=o.start_at, start_max_step=o.start_max_step,
+                                max_curves=o.max_curves, executor=ex,
                                 store=ChunkStore(out.path, out.fingerprint))
             if result.status.value == "interrupted":
                 from geardyn.errors import Interrupted

@@ -55,7 +55,9 @@ CURVE_COLUMNS = ("curve", "kind", "omega", "NAME", "amplitude")
 #: default names of the inputs in error messages (the command line passes its options')
 NAMES = {"param": "param", "start": "start", "stop": "stop", "omega_from": "omega_from",
          "omega_to": "omega_to", "grid": "grid", "curves": "curves", "solver": "solver",
-         "starts": "starts", "integrator": "integrator", "max_points": "max_points"}
+         "starts": "starts", "integrator": "integrator", "max_points": "max_points",
+         "start_at": "start_at", "start_max_step": "start_max_step",
+         "max_curves": "max_curves"}
 
 
 def _family_builder(problem: Any, param: str, p_range: tuple[float, float] | None = None
@@ -134,7 +136,13 @@ class MapOptions:
 
     ``grid = (N, M)``: ``N`` omegas by ``M`` parameter values (``None``: curves only);
     ``curves``: the boundary kinds traced; ``starts``: parameter values whose frequency
-    branches give the start points; ``max_points``: bound per boundary curve (each way).
+    branches give the start points (``starts`` interior points of the range, or the values
+    ``start_at``); ``start_max_step``: the largest arclength step of those branches
+    (``None``: the ``frc`` default, range / 60); ``max_curves``: bound on the curves traced
+    (``None``: one from every special point not on a traced curve), the special points taken
+    the first and last of each kind along each start branch first (for folds: the jumps of
+    full sweeps), then the largest amplitude first; ``max_points``: bound per boundary curve
+    (each way).
     """
 
     param: str
@@ -155,6 +163,9 @@ class MapOptions:
     max_points: int = 600
     #: omegas per chart chunk (``None``: from the problem, about 0.3 s of work each)
     omegas_per_chunk: int | None = None
+    start_at: tuple[float, ...] | None = None
+    start_max_step: float | None = None
+    max_curves: int | None = None
 
     def identity(self) -> dict[str, Any]:
         return {"param": self.param, "from": self.start, "to": self.stop,
@@ -163,7 +174,9 @@ class MapOptions:
                 "solver": self.solver, "starts": self.starts, "chains": list(self.chains),
                 "integrator": self.integrator, "settings": self.settings.as_dict(),
                 "classify": self.classify.as_dict(), "max_points": self.max_points,
-                "omegas_per_chunk": self.omegas_per_chunk}
+                "omegas_per_chunk": self.omegas_per_chunk,
+                "start_at": list(self.start_at) if self.start_at is not None else None,
+                "start_max_step": self.start_max_step, "max_curves": self.max_curves}
 
     def chart_plan(self, problem: Any) -> Any:
         """The :class:`~geardyn.studies.chart.ChartPlan` of the grid."""
@@ -173,7 +186,10 @@ class MapOptions:
                          self.classify, self.chains, self.integrator, self.omegas_per_chunk)
 
     def start_values(self) -> list[float]:
-        """The parameter values of the start branches: ``starts`` interior points."""
+        """The parameter values of the start branches: ``start_at``, else ``starts``
+        interior points of the range."""
+        if self.start_at is not None:
+            return [float(v) for v in self.start_at]
         return [float(v) for v in np.linspace(self.start, self.stop, self.starts + 2)[1:-1]]
 
     def omegas(self) -> tuple[float, ...]:
@@ -249,6 +265,21 @@ def check_options(problem: Any, o: MapOptions, names: dict[str, str] | None = No
         require_time_invariant(problem.system, f"{n['solver']} shooting", f"{n['solver']} hb")
     if not (isinstance(o.starts, int) and o.starts >= 1):
         raise ConfigError(f"{n['starts']}: must be an integer >= 1 (got {o.starts!r})")
+    if o.start_at is not None:
+        lo_, hi_ = sorted((o.start, o.stop))
+        if not o.start_at:
+            raise ConfigError(f"{n['start_at']}: name at least one value")
+        for v in o.start_at:
+            if not (math.isfinite(v) and lo_ <= v <= hi_):
+                raise ConfigError(f"{n['start_at']}: each value within [{lo_:g}, {hi_:g}] "
+                                  f"(got {v!r})")
+    if o.start_max_step is not None and not (math.isfinite(o.start_max_step)
+                                             and o.start_max_step > 0):
+        raise ConfigError(f"{n['start_max_step']}: must be a finite number > 0 (got "
+                          f"{o.start_max_step!r})")
+    if o.max_curves is not None and not (isinstance(o.max_curves, int) and o.max_curves >= 1):
+        raise ConfigError(f"{n['max_curves']}: must be an integer >= 1 (got "
+                          f"{o.max_curves!r})")
     if not (isinstance(o.max_points, int) and o.max_points >= 2):
         raise ConfigError(f"{n['max_points']}: must be an integer >= 2 (got {o.max_points!r})")
     if o.grid is not None:
@@ -418,7 +449,9 @@ class MapResult(Outcome):
             head += f": {shown}, b/bc = {p.b / p.bc:g}"
         else:
             head = "generic system"
-        head += f", {problem.n_harmonics} harmonics"
+        if o.curves:
+            head += (", curves by shooting (exact orbits)" if o.solver == "shooting"
+                     else f", curves by HB ({problem.n_harmonics} harmonics)")
         if o.grid is not None:
             st = o.settings
             head += (f"\nchart {o.grid[0]} x {o.grid[1]}, {st.transient} + {st.record} "
@@ -588,7 +621,9 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
         chains: Sequence[str] = CHAINS, integrator: str | None = None,
         settings: RecordSettings | None = None,
         classify_options: ClassifyOptions | None = None, max_points: int = 600,
-        omegas_per_chunk: int | None = None, jobs: int | None = 1,
+        omegas_per_chunk: int | None = None, start_at: Sequence[float] | None = None,
+        start_max_step: float | None = None, max_curves: int | None = None,
+        jobs: int | None = 1,
         scheduler: str | None = None, client: Any = None,
         executor: Any = None, out: str | Path | None = None, store: Any = None,
         progress: Any = False, on_chunk: Any = None, status: Callable[[str], None] | None = None,
@@ -600,6 +635,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     :class:`~geardyn.System` or preset name. ``grid = (N, M)`` (``None``: the curves only);
     ``curves``: kinds among fold, period_doubling (pd), neimark_sacker (ns), grazing;
     ``solver``: ``hb`` or ``shooting`` (exact orbits; time-invariant element stiffness only);
+    ``starts`` / ``start_at`` (values), ``start_max_step``, ``max_curves``: where the
+    curves start and how many (:class:`MapOptions`);
     ``chains``, ``settings``,
     ``classify_options``, ``integrator``, ``omegas_per_chunk``: the chart
     (:class:`~geardyn.studies.chart.ChartPlan`; the integrator defaults to exact whenever the
@@ -622,7 +659,10 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
                    float(omega_to), None if grid is None else tuple(int(k) for k in grid),
                    curves, str(solver), int(starts), tuple(chains), integrator,
                    settings or RecordSettings(), classify_options or ClassifyOptions(),
-                   int(max_points), omegas_per_chunk)
+                   int(max_points), omegas_per_chunk,
+                   None if start_at is None else tuple(float(v) for v in start_at),
+                   None if start_max_step is None else float(start_max_step),
+                   None if max_curves is None else int(max_curves))
     o = resolve_options(problem, o)
     check_options(problem, o, names)
     from geardyn.sweeps.progress import LiveStatus, Progress
@@ -726,7 +766,9 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
             fmaps[p] = variant(problem, {o.param: p})[1]
         return fmaps[p]
 
-    count: dict[str, int] = {}
+    # every start branch first, then the curves from their special points in the order of
+    # _ranked (the sweeps' jumps first), so that max_curves keeps those
+    candidates: list[tuple[tuple[int, float], Any, Any, tuple[float, float], Any]] = []
     for p_s in o.start_values():
         system, fmap = variant(problem, {o.param: p_s})
         W_lo, W_hi = sorted((fmap.base(o.omega_from), fmap.base(o.omega_to)))
@@ -736,64 +778,93 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
         if status is not None:
             status(f"branch at {o.param} = {p_s:.6g}")
         try:
-            branch = _start_branch(problem, o.solver, system, W_lo, W_hi)
+            branch = _start_branch(problem, o.solver, system, W_lo, W_hi, o.start_max_step)
         except (ConvergenceError, NumericalError, ArithmeticError) as exc:
             result.notes.append(f"start branch at {o.param} = {p_s:.6g}: {exc}")
             continue
         if not branch.status.success:
             result.notes.append(f"start branch at {o.param} = {p_s:.6g}: "
                                 f"{branch.stop_reason}")
-        for sp in branch.special_points:
-            if sp.kind not in o.curves or sp.solution is None:
-                continue
-            where = f"{sp.kind} at omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}"
-            # the special point corrected onto its boundary's own condition (a period doubling
-            # located by the multipliers sits within the HB truncation error of it)
-            start = onto_boundary(family, sp.kind, _start_unknowns(family, sp.solution, p_s),
-                                  sp.solution.omega, p_s, sp.detail, hi - lo)
-            if start is None:
-                result.notes.append(f"{where}: not continued (no point of its boundary "
-                                    f"nearby)")
-                continue
-            if _on_traced(family, result.curves, sp.kind, sp.detail, start, p_s):
-                continue
-            cid = f"{sp.kind}-{count.get(sp.kind, 0) + 1}"
-            if status is not None:
-                status(f"{cid} from omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}")
-            opts = boundary_options(lo, hi, hi - lo, max_points=o.max_points)
-            t0 = time.perf_counter()
-            try:
-                curve = continue_boundary(family, sp.kind, start.A[:-1], start.A[-1], p_s,
-                                          (lo, hi), detail=sp.detail, options=opts,
-                                          W_range=window)
-            except (ConvergenceError, NumericalError, ArithmeticError) as exc:
-                result.notes.append(f"{where}: not continued ({exc})")
-                continue
-            if len(curve.points) < 2:
-                result.notes.append(f"{where}: not continued ({'; '.join(curve.stop_reasons)})")
-                continue
-            count[sp.kind] = count.get(sp.kind, 0) + 1
-            omega = np.array([fmap_at(float(p)).omega(float(W))
-                              for W, p in zip(curve.W, curve.p, strict=True)])
-            source = {"kind": sp.kind, "omega": fmap.omega(sp.lam), o.param: p_s,
-                      "located": sp.located, "detail": sp.detail}
-            result.curves.append(TracedCurve(cid, curve, omega, source,
-                                             time.perf_counter() - t0))
-            for c in curve.codim2:
-                result.codim2.append({
-                    "kind": c.kind, "omega": float(fmap_at(c.p).omega(c.W)), o.param: c.p,
-                    "located": c.located, "status": "located" if c.located else "bracketed",
-                    "curve": cid, "curve_kind": c.curve_kind, "W": c.W,
-                    "amplitude": c.amplitude, "detail": c.detail})
+        candidates += [(key, p_s, sp, window, fmap) for key, sp in _ranked(branch, o.curves)]
+    candidates.sort(key=lambda c: c[0])
+
+    count: dict[str, int] = {}
+    for i_c, (_, p_s, sp, window, fmap) in enumerate(candidates):
+        if o.max_curves is not None and len(result.curves) >= o.max_curves:
+            # the special points left that no traced curve holds (their located W at p_s)
+            left = sum(not _on_traced(family, result.curves, c[2].kind, c[2].detail,
+                                      float(c[2].lam), c[1], tol=1e-6)
+                       for c in candidates[i_c:])
+            if left:
+                result.notes.append(f"max_curves {o.max_curves} reached: {left} special "
+                                    f"point(s) of the start branches not followed")
+            break
+        where = f"{sp.kind} at omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}"
+        # the special point corrected onto its boundary's own condition (a period doubling
+        # located by the multipliers sits within the HB truncation error of it)
+        start = onto_boundary(family, sp.kind, _start_unknowns(family, sp.solution, p_s),
+                              sp.solution.omega, p_s, sp.detail, hi - lo)
+        if start is None:
+            result.notes.append(f"{where}: not continued (no point of its boundary "
+                                f"nearby)")
+            continue
+        if _on_traced(family, result.curves, sp.kind, sp.detail, float(start.A[-1]), p_s):
+            continue
+        cid = f"{sp.kind}-{count.get(sp.kind, 0) + 1}"
+        if status is not None:
+            status(f"{cid} from omega = {fmap.omega(sp.lam):.6g}, {o.param} = {p_s:.6g}")
+        opts = boundary_options(lo, hi, hi - lo, max_points=o.max_points)
+        t0 = time.perf_counter()
+        try:
+            curve = continue_boundary(family, sp.kind, start.A[:-1], start.A[-1], p_s,
+                                      (lo, hi), detail=sp.detail, options=opts,
+                                      W_range=window)
+        except (ConvergenceError, NumericalError, ArithmeticError) as exc:
+            result.notes.append(f"{where}: not continued ({exc})")
+            continue
+        if len(curve.points) < 2:
+            result.notes.append(f"{where}: not continued ({'; '.join(curve.stop_reasons)})")
+            continue
+        count[sp.kind] = count.get(sp.kind, 0) + 1
+        omega = np.array([fmap_at(float(p)).omega(float(W))
+                          for W, p in zip(curve.W, curve.p, strict=True)])
+        source = {"kind": sp.kind, "omega": fmap.omega(sp.lam), o.param: p_s,
+                  "located": sp.located, "detail": sp.detail}
+        result.curves.append(TracedCurve(cid, curve, omega, source,
+                                         time.perf_counter() - t0))
+        for c in curve.codim2:
+            result.codim2.append({
+                "kind": c.kind, "omega": float(fmap_at(c.p).omega(c.W)), o.param: c.p,
+                "located": c.located, "status": "located" if c.located else "bracketed",
+                "curve": cid, "curve_kind": c.curve_kind, "W": c.W,
+                "amplitude": c.amplitude, "detail": c.detail})
 
 
-def _start_branch(problem: Any, solver: str, system: Any, W_lo: float, W_hi: float) -> Any:
+def _ranked(branch: Any, kinds: Sequence[str]) -> list[tuple[tuple[int, float], Any]]:
+    """The special points of ``branch`` of the ``kinds`` that start curves, each with its
+    rank: first the first and the last of each kind along the branch (for folds, the jumps
+    of full up- and down-sweeps, which follow the branch from its ends to its first fold),
+    then the others; within a rank, the larger amplitude first."""
+    pts = [sp for sp in branch.special_points if sp.kind in kinds and sp.solution is not None]
+    ends: set[int] = set()
+    for kind in kinds:
+        idx = [i for i, sp in enumerate(pts) if sp.kind == kind]
+        if idx:
+            ends.update((idx[0], idx[-1]))
+    return [((0 if i in ends else 1, -float(sp.solution.amplitude())), sp)
+            for i, sp in enumerate(pts)]
+
+
+def _start_branch(problem: Any, solver: str, system: Any, W_lo: float, W_hi: float,
+                  max_step: float | None = None) -> Any:
     """The frequency branch over ``[W_lo, W_hi]`` whose special points start the curves:
     harmonic balance (``hb``) or shooting continuation on the exact Poincare map
     (``shooting``: :func:`geardyn.continuation.shooting.frequency_response`, the settings of
-    ``geardyn frc --solver shooting``)."""
+    ``geardyn frc --solver shooting``); ``max_step``: the largest arclength step (``None``:
+    the default of ``frc``)."""
     from geardyn.continuation.frc import default_options
 
+    step = {} if max_step is None else {"ds_max": float(max_step)}
     if solver == "shooting":
         from geardyn.continuation.shooting import frequency_response as shooting_response
         from geardyn.studies.steady import shooting_options
@@ -802,13 +873,13 @@ def _start_branch(problem: Any, solver: str, system: Any, W_lo: float, W_hi: flo
         return shooting_response(system, W_lo, W_hi, periods=problem.solver.subharmonic,
                                  shooting=so,
                                  options=default_options(W_lo, W_hi, tol=max(so.tol, 1e-11),
-                                                         max_points=1500))
+                                                         max_points=1500, **step))
     from geardyn.continuation.frc import frequency_response
 
     hbo = problem.hb_options()
     return frequency_response(system, W_lo, W_hi, problem.basis(), hb_options=hbo,
                               options=default_options(W_lo, W_hi, tol=max(hbo.tol, 1e-10),
-                                                      max_points=1500))
+                                                      max_points=1500, **step))
 
 
 def _start_unknowns(family: Any, solution: Any, p: float) -> np.ndarray:
@@ -820,18 +891,17 @@ def _start_unknowns(family: Any, solution: Any, p: float) -> np.ndarray:
     return solution.coefficients.ravel()
 
 
-def _on_traced(family: Any, traced: list[TracedCurve], kind: str, detail: str, start: Any,
-               p: float) -> bool:
-    """Whether ``start`` (a point of the boundary ``kind`` at ``p``) lies on a traced curve
-    of its kind (the curves corrected at ``p``)."""
+def _on_traced(family: Any, traced: list[TracedCurve], kind: str, detail: str, W: float,
+               p: float, tol: float = 1e-7) -> bool:
+    """Whether the point at base frequency ``W`` of the boundary ``kind`` at ``p`` lies on a
+    traced curve of its kind (the curves corrected at ``p``; within ``tol`` relative)."""
     from geardyn.continuation.twoparameter import crossings
 
-    W = float(start.A[-1])
     for t in traced:
         if t.curve.kind != kind or t.curve.detail != detail:
             continue
         for x in crossings(family, t.curve, p):
-            if abs(x.A[-1] - W) <= 1e-7 * max(1.0, abs(W)):
+            if abs(x.A[-1] - W) <= tol * max(1.0, abs(W)):
                 return True
     return False
 
