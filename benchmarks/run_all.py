@@ -58,7 +58,8 @@ BENCHES = (
     ("toolbox", "bench_toolbox.py", False, False, [], 1800),
     # exact integrator and shooting vs Newmark and HB (tables as printed)
     ("exact", "bench_exact.py", True, True, [], 1800),
-    ("maps", "bench_maps.py", True, True, [], 1800),
+    # the 100 x 100 chart itself (--full), not only its extrapolation
+    ("maps", "bench_maps.py", True, True, ["--full"], 1800),
 )
 
 PINNED_ENV = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
