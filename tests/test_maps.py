@@ -396,3 +396,35 @@ def test_max_curves_keeps_the_sweeps_jumps_first(spring_map):
     every = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, grid=None,
                           curves=["fold", "grazing"], start_at=[0.3])
     assert len(every.curves) > 1 and not any("max_curves" in n for n in every.notes)
+
+
+def test_finished_curves_survive_an_interruption(tmp_path, monkeypatch):
+    """The curves journal: a rerun after a stop restores the finished curves and traces
+    only the others, to the same curves (ids, points, codimension-2 points); after a
+    finished curve stage nothing is recomputed at all."""
+    import geardyn.continuation.twoparameter as tp
+    import geardyn.studies.maps as M
+
+    problem = loads_config(SPRING)
+    journal = tmp_path / "curves.journal.jsonl"
+    kw = dict(grid=None, curves=["fold", "grazing"], start_at=[0.3])
+    full = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, journal=journal, **kw)
+    assert full.success and len(full.curves) >= 2
+    lines = journal.read_text().splitlines()
+    assert len(lines) == len(full.curves) + 2  # header, one per curve, done
+    # a run stopped after its first curve: the header and that curve's line
+    journal.write_text("\n".join(lines[:2]) + "\n")
+    calls = []
+    real = tp.continue_boundary
+    monkeypatch.setattr(tp, "continue_boundary", lambda *a, **k: calls.append(1) or real(*a, **k))
+    again = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, journal=journal, **kw)
+    assert len(calls) == len(full.curves) - 1
+    a, b = full.curves_table(), again.curves_table()
+    assert a["curve"] == b["curve"] and a["kind"] == b["kind"]
+    for k in ("omega", FORCE, "amplitude"):
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-12)
+    assert [p["kind"] for p in again.codim2] == [p["kind"] for p in full.codim2]
+    # finished: no start branch, no curve computed
+    monkeypatch.setattr(M, "_start_branch", lambda *a, **k: pytest.fail("recomputed"))
+    done = g.studies.map(problem, FORCE, 0.05, 0.4, 0.8, 1.5, journal=journal, **kw)
+    assert done.curves_table() == again.curves_table() and done.notes == again.notes

@@ -28,8 +28,9 @@ integrated (--transient + --record base periods; --integrator: exact event-drive
 element stiffness is time-invariant, else Newmark) and classified as in 'geardyn
 bifurcation' (period-n, quasi-periodic, chaotic by the largest Lyapunov exponent, impact
 regime), in three chains: static (from the static equilibrium), up and down (the state
-carried over in omega), on --jobs local processes or a Dask cluster; rerunning the same
-command on DIR resumes from the finished chunks (DIR/chunks).
+carried over in omega), on --jobs local processes or a Dask cluster. Rerunning the same
+command on DIR resumes: from the finished chunks (DIR/chunks) and the finished boundary
+curves (DIR/curves.journal.jsonl, removed when the run completes).
 
 Writes to --out DIR:
   curves.csv   curve,kind,omega,NAME,amplitude,W,detail,point: one row per curve point
@@ -140,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
              figures: Any) -> int:
+    from geardyn.studies.maps import CURVES_JOURNAL
     from geardyn.studies.maps import map as regime_map
     from geardyn.sweeps.store import ChunkStore
 
@@ -157,7 +159,7 @@ def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
                                 max_points=o.max_points,
                                 omegas_per_chunk=o.omegas_per_chunk, start_at=o.start_at,
                                 start_max_step=o.start_max_step, max_curves=o.max_curves,
-                                executor=ex, store=store,
+                                executor=ex, store=store, journal=out.file(CURVES_JOURNAL),
                                 progress=args.progress, on_chunk=ticker,
                                 names=OPTION_NAMES)
         if result.status.value in ("interrupted", "lost"):
@@ -170,6 +172,7 @@ def _compute(args: argparse.Namespace, problem: Any, o: Any, ex: Any, out: Any,
                      timing={**common.timing(result.compute_s), "curves_s": result.curves_s,
                              "chart_s": result.chart_s,
                              "per_curve_s": {t.id: t.seconds for t in result.curves}})
+    out.file(CURVES_JOURNAL).unlink(missing_ok=True)  # everything is in the files now
     for line in result.summary():
         print(line)
     print(f"  wrote {out.path}/{{{', '.join(out.outputs)}}}")

@@ -192,7 +192,7 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
               force: bool) -> None:
     """The maps behind Figs. 5-7: :func:`geardyn.studies.maps.map` into ``sub`` (the chart's
     chunks saved as they finish: an interrupted stage resumes)."""
-    from geardyn.studies.maps import check_options, resolve_options
+    from geardyn.studies.maps import CURVES_JOURNAL, check_options, resolve_options
     from geardyn.studies.maps import map as regime_map
     from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.store import ChunkStore
@@ -211,7 +211,8 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
                                 integrator=o.integrator, settings=o.settings,
                                 start_at=o.start_at, start_max_step=o.start_max_step,
                                 max_curves=o.max_curves, executor=ex,
-                                store=ChunkStore(out.path, out.fingerprint))
+                                store=ChunkStore(out.path, out.fingerprint),
+                                journal=out.file(CURVES_JOURNAL))
             if result.status.value == "interrupted":
                 from geardyn.errors import Interrupted
 
@@ -223,6 +224,7 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
                     timing={"compute_s": result.compute_s, "curves_s": result.curves_s,
                             "chart_s": result.chart_s,
                             "per_curve_s": {t.id: t.seconds for t in result.curves}})
+        out.file(CURVES_JOURNAL).unlink(missing_ok=True)
     finally:
         ex.close()
     print("\n".join(result.summary()))

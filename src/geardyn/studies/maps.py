@@ -52,6 +52,11 @@ SHORT = {"fold": "fold", "pd": "period_doubling", "ns": "neimark_sacker",
 MAP_COLUMNS = ("omega", "NAME", "chain", "motion", "period", "lyapunov", "impact")
 #: the curves.csv columns
 CURVE_COLUMNS = ("curve", "kind", "omega", "NAME", "amplitude")
+#: the journal of the finished boundary curves inside a map's folder (a rerun restores them)
+CURVES_JOURNAL = "curves.journal.jsonl"
+#: the inputs that decide the boundary curves (the chart's do not)
+CURVE_INPUTS = ("param", "from", "to", "omega_from", "omega_to", "curves", "solver", "starts",
+                "start_at", "start_max_step", "max_curves", "max_points")
 #: default names of the inputs in error messages (the command line passes its options')
 NAMES = {"param": "param", "start": "start", "stop": "stop", "omega_from": "omega_from",
          "omega_to": "omega_to", "grid": "grid", "curves": "curves", "solver": "solver",
@@ -626,7 +631,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
         jobs: int | None = 1,
         scheduler: str | None = None, client: Any = None,
         executor: Any = None, out: str | Path | None = None, store: Any = None,
-        progress: Any = False, on_chunk: Any = None, status: Callable[[str], None] | None = None,
+        journal: str | Path | None = None, progress: Any = False, on_chunk: Any = None,
+        status: Callable[[str], None] | None = None,
         names: dict[str, str] | None = None) -> MapResult:
     """The two-parameter map of ``problem`` over ``omega`` in ``[omega_from, omega_to]`` and
     ``param`` in ``[start, stop]`` (module docstring).
@@ -643,7 +649,8 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
     element stiffness is time-invariant).
     Executors: ``jobs`` local processes (``1``: this process; ``None``: every core), a Dask
     ``scheduler`` or ``client``, or an ``executor``. ``out``: a folder whose ``chunks/`` keeps
-    the chart's finished chunks (a rerun resumes), or an explicit chunk ``store``.
+    the chart's finished chunks and whose :data:`CURVES_JOURNAL` the finished boundary curves
+    (a rerun resumes both), or an explicit chunk ``store`` and curves ``journal`` (a path).
     ``progress``: ``True`` for a status line (curves) then a bar (chart) on a terminal,
     ``None`` for them when stderr is a terminal (or a
     :class:`~geardyn.sweeps.progress.Progress` for the chart); ``status(text)`` is told
@@ -680,9 +687,11 @@ def map(problem: Any, param: str, start: float, stop: float, omega_from: float,
             status(text)
 
     try:
+        if journal is None and out is not None:
+            journal = Path(out) / CURVES_JOURNAL
         if o.curves:
             with live:
-                _trace_boundaries(problem, o, result, report)
+                _trace_boundaries(problem, o, result, report, journal)
     except BaseException as exc:
         cause = exc if isinstance(exc, KeyboardInterrupt) else interrupt_cause(exc)
         if cause is None:
@@ -745,18 +754,40 @@ def _chart(problem: Any, o: MapOptions, *, jobs, scheduler, client, executor, ou
 
 
 def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
-                      status: Callable[[str], None] | None) -> None:
+                      status: Callable[[str], None] | None,
+                      journal_path: str | Path | None = None) -> None:
     """Start branches at the start values, a boundary curve from every special point that
-    is not on a traced curve yet (into ``result``)."""
+    is not on a traced curve yet (into ``result``). With a journal, each finished curve is
+    saved as it ends and restored by a rerun of the same inputs (which then follows the
+    special points that no restored curve holds, in the same order: the same curves)."""
+    from geardyn.continuation.journal import Journal
     from geardyn.continuation.twoparameter import (
         boundary_options,
         continue_boundary,
         onto_boundary,
     )
+    from geardyn.io.store import fingerprint
     from geardyn.studies.parameters import variant
 
     family = SOLVERS[o.solver](problem, o.param, (o.start, o.stop))
     lo, hi = sorted((o.start, o.stop))
+    journal = Journal(journal_path) if journal_path is not None else None
+    if journal is not None:
+        ident = o.identity()
+        key = fingerprint({"map-curves": {k: ident[k] for k in CURVE_INPUTS},
+                           "problem": problem.document})
+        records = journal.load()
+        if not records or records[0].get("journal") != key:
+            journal.remove()
+            journal.append({"journal": key})
+            records = []
+        for rec in records[1:]:
+            if "curve" in rec:
+                result.curves.append(_restore_curve(family, rec["curve"]))
+                result.codim2 += rec["curve"]["codim2_points"]
+            elif "done" in rec:  # every curve finished: nothing to recompute
+                result.notes += rec["done"]["notes"]
+                return
     fmaps: dict[float, Any] = {}
 
     def fmap_at(p: float) -> Any:
@@ -789,6 +820,8 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     candidates.sort(key=lambda c: c[0])
 
     count: dict[str, int] = {}
+    for t in result.curves:  # restored
+        count[t.curve.kind] = count.get(t.curve.kind, 0) + 1
     for i_c, (_, p_s, sp, window, fmap) in enumerate(candidates):
         if o.max_curves is not None and len(result.curves) >= o.max_curves:
             # the special points left that no traced curve holds (their located W at p_s)
@@ -830,14 +863,57 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
                           for W, p in zip(curve.W, curve.p, strict=True)])
         source = {"kind": sp.kind, "omega": fmap.omega(sp.lam), o.param: p_s,
                   "located": sp.located, "detail": sp.detail}
-        result.curves.append(TracedCurve(cid, curve, omega, source,
-                                         time.perf_counter() - t0))
-        for c in curve.codim2:
-            result.codim2.append({
-                "kind": c.kind, "omega": float(fmap_at(c.p).omega(c.W)), o.param: c.p,
-                "located": c.located, "status": "located" if c.located else "bracketed",
-                "curve": cid, "curve_kind": c.curve_kind, "W": c.W,
-                "amplitude": c.amplitude, "detail": c.detail})
+        traced = TracedCurve(cid, curve, omega, source, time.perf_counter() - t0)
+        result.curves.append(traced)
+        points = [{"kind": c.kind, "omega": float(fmap_at(c.p).omega(c.W)), o.param: c.p,
+                   "located": c.located, "status": "located" if c.located else "bracketed",
+                   "curve": cid, "curve_kind": c.curve_kind, "W": c.W,
+                   "amplitude": c.amplitude, "detail": c.detail} for c in curve.codim2]
+        result.codim2 += points
+        if journal is not None:
+            journal.append({"curve": _curve_record(traced, points)})
+    if journal is not None:
+        journal.append({"done": {"notes": result.notes}})
+        journal.close()
+
+
+def _curve_record(t: TracedCurve, points: list[dict]) -> dict:
+    """What rebuilds ``t`` without solving anything (its points as the frc journal keeps
+    them), with its codimension-2 points as ``result.codim2`` holds them."""
+    from geardyn.continuation.journal import point_record
+
+    c = t.curve
+    return {"id": t.id, "kind": c.kind, "detail": c.detail, "p_scale": c.p_scale,
+            "closed": c.closed, "stop_reasons": list(c.stop_reasons), "start": c.start,
+            "status": c.status.value, "points": [point_record(q) for q in c.points],
+            "codim2": [{**cp.as_dict(), "index": cp.index} for cp in c.codim2],
+            "omega": [float(w) for w in t.omega], "source": t.source,
+            "seconds": t.seconds, "codim2_points": points}
+
+
+def _restore_curve(family: Any, rec: dict) -> TracedCurve:
+    """The :class:`TracedCurve` of a :func:`_curve_record` (the points' solutions rebuilt
+    by the family from their unknowns, nothing solved)."""
+    from geardyn.continuation.boundaries import (
+        BoundaryCurve,
+        BoundaryProblem,
+        Codim2Point,
+        condition,
+    )
+    from geardyn.continuation.journal import restore_point
+
+    prob = BoundaryProblem(family, condition(rec["kind"], rec["detail"]), rec["p_scale"])
+    codim2 = tuple(Codim2Point(kind=c["kind"], W=c["W"], p=c["p"], located=c["located"],
+                               amplitude=c["amplitude"], curve_kind=c["curve_kind"],
+                               detail=c["detail"], index=c["index"],
+                               multipliers=tuple(complex(a, b) for a, b in c["multipliers"]))
+                   for c in rec["codim2"])
+    curve = BoundaryCurve(rec["kind"], rec["detail"],
+                          tuple(restore_point(prob, r) for r in rec["points"]),
+                          rec["p_scale"], codim2, rec["closed"], tuple(rec["stop_reasons"]),
+                          rec["start"], Status(rec["status"]))
+    return TracedCurve(rec["id"], curve, np.array(rec["omega"], dtype=float), rec["source"],
+                       rec["seconds"])
 
 
 def _ranked(branch: Any, kinds: Sequence[str]) -> list[tuple[tuple[int, float], Any]]:
@@ -906,5 +982,5 @@ def _on_traced(family: Any, traced: list[TracedCurve], kind: str, detail: str, W
     return False
 
 
-__all__ = ["KINDS", "MapOptions", "MapResult", "check_options", "map", "parse_curves",
-           "regime_map"]
+__all__ = ["CURVES_JOURNAL", "KINDS", "MapOptions", "MapResult", "check_options", "map",
+           "parse_curves", "regime_map"]
