@@ -207,20 +207,31 @@ class Continuation:
 
     # -- points -----------------------------------------------------------------------------
     def _make_point(self, y: np.ndarray, t: np.ndarray, iterations: int, ds: float,
-                    residual: float | None = None) -> BranchPoint:
+                    residual: float | None = None, stability: bool = True) -> BranchPoint:
         """The branch point at the converged ``y``; ``residual`` is the corrector's last
-        relative residual at ``y`` (re-evaluated when not given)."""
+        relative residual at ``y`` (re-evaluated when not given). Without ``stability`` the
+        point has none yet (:meth:`with_stability` adds it once the point is kept)."""
         if residual is None:
             R, _, _ = self.problem.evaluate(y[:-1], y[-1])
             residual = float(np.max(np.abs(R)) / self.problem.scale(y[:-1], y[-1]))
         sol = self.problem.solution(y[:-1], y[-1], converged=True, iterations=iterations,
                                     residual=residual)
-        stab = self.stability(sol) if self.stability is not None else None
+        stab = self.stability(sol) if stability and self.stability is not None else None
         return BranchPoint(len(self.points), float(y[-1]), y[:-1].copy(), t.copy(),
                            iterations, ds, sol, stab)
 
-    def step_from(self, p: BranchPoint, ds: float) -> tuple[BranchPoint | None, int]:
-        """Predictor-corrector step of arclength ``ds`` from ``p`` (no acceptance tests)."""
+    def with_stability(self, q: BranchPoint) -> BranchPoint:
+        """``q`` with its stability (computed here when a step left it out)."""
+        if q.stability is not None or self.stability is None:
+            return q
+        return BranchPoint(q.index, q.lam, q.A, q.tangent, q.iterations, q.ds, q.solution,
+                           self.stability(q.solution))
+
+    def step_from(self, p: BranchPoint, ds: float, stability: bool = True
+                  ) -> tuple[BranchPoint | None, int]:
+        """Predictor-corrector step of arclength ``ds`` from ``p`` (no acceptance tests);
+        without ``stability`` the point's stability is left out (:meth:`with_stability`):
+        a step that may still be refused does not pay for it."""
         self._anchor = p
         y0 = np.concatenate([p.A, [p.lam]])
         y_pred = y0 + ds * p.tangent
@@ -235,7 +246,7 @@ class Continuation:
             return None, it
         res = self.last_residual
         t = self._tangent(JA, Jl, p.tangent)
-        return self._make_point(y, t, it, ds, res), it
+        return self._make_point(y, t, it, ds, res, stability), it
 
     def start(self) -> BranchPoint:
         """Solve at fixed ``lam0`` from ``A0`` and build the initial tangent."""
@@ -276,7 +287,7 @@ class Continuation:
                                     f"{p.lam:.8g}; raise max_points (--max-points) to go on")
                 self.status = Status.MAX_POINTS
                 return
-            q, it = self.step_from(p, ds)
+            q, it = self.step_from(p, ds, stability=False)
             if q is not None and (self._dot(q.tangent, p.tangent) < np.cos(opt.max_angle)
                                   or not self._forward(p, q)):
                 q = None  # curve bends too much within one step: refine
@@ -294,14 +305,14 @@ class Continuation:
             if not opt.lam_min <= q.lam <= opt.lam_max:
                 bound = opt.lam_max if q.lam > opt.lam_max else opt.lam_min
                 last = self._point_on_bound(p, q, bound)
-                if last is not None:
-                    q = last
+                q = last if last is not None else self.with_stability(q)
                 if opt.locate_events:
                     self.special_points += events.detect(self, p, q)
                 self.points.append(q)
                 self.stop_reason = f"reached lam = {bound:.8g}"
                 yield q
                 return
+            q = self.with_stability(q)  # the step is kept
             if opt.locate_events:
                 self.special_points += events.detect(self, p, q)
             q = BranchPoint(len(self.points), q.lam, q.A, q.tangent, q.iterations, q.ds,

@@ -65,6 +65,9 @@ def _fold_test(p: BranchPoint) -> float:
     return float(p.tangent[-1])
 
 
+_fold_test.needs_stability = False
+
+
 def _grazing_tests(p: BranchPoint) -> dict[str, float]:
     out = {}
     sol = p.solution
@@ -93,6 +96,7 @@ def locate(cont, p: BranchPoint, q: BranchPoint,
     has fallen to ``1e-8`` of its values at the ends (a bracket shrinking onto a jump of
     the test function is not a root).
     """
+    needs_stability = getattr(test, "needs_stability", True)
     a, fa = 0.0, test(p)
     b, fb = q.ds, test(q)
     ftol = 1e-8 * max(abs(fa), abs(fb))
@@ -110,13 +114,13 @@ def locate(cont, p: BranchPoint, q: BranchPoint,
             s = b - wb * (b - a) / (wb - wa) if wb != wa else 0.5 * (a + b)
             if same_side >= 3 or not lo < s < hi:
                 s = 0.5 * (a + b)
-        r, _ = cont.step_from(p, s)
+        r, _ = cont.step_from(p, s, stability=needs_stability)
         if r is None:
-            return best, False
+            return _stable(cont, best), False
         fr = test(r)
         best = r
         if abs(fr) <= ftol:
-            return r, True
+            return _stable(cont, r), True
         s_prev, f_prev, s_last, f_last = s_last, f_last, s, fr
         if fr * fb < 0:  # the root lies between s and b: a moves
             a, fa, wa = b, fb, wb
@@ -128,7 +132,11 @@ def locate(cont, p: BranchPoint, q: BranchPoint,
             same_side += 1
         if abs(b - a) <= 1e-13 * q.ds:
             break
-    return best, bool(best is not None and abs(test(best)) <= 1e3 * ftol)
+    return _stable(cont, best), bool(best is not None and abs(test(best)) <= 1e3 * ftol)
+
+
+def _stable(cont, r: BranchPoint | None) -> BranchPoint | None:
+    return None if r is None else cont.with_stability(r)
 
 
 def _record(cont, kind: str, p: BranchPoint, q: BranchPoint,
@@ -168,6 +176,8 @@ def detect(cont, p: BranchPoint, q: BranchPoint) -> list[SpecialPoint]:
 
             def graze(r: BranchPoint, key=key) -> float:
                 return _grazing_tests(r)[key]
+
+            graze.needs_stability = False
 
             found.append(_record(cont, "grazing", p, q, graze, detail=key))
     return found

@@ -39,9 +39,27 @@ def spectrum(c, n_grid):
     return spec
 
 
+@lru_cache(maxsize=64)
+def _orders(size):
+    """``1j * [1, 2, ..., size - 1]`` (read-only; the exponents of the harmonics)."""
+    n1 = 1j * np.arange(1, size)
+    n1.setflags(write=False)
+    return n1
+
+
+@lru_cache(maxsize=64)
+def _indicator_orders(kmax):
+    """``(-1j k, 1j 2 pi k)`` for ``k = 1..kmax`` (read-only)."""
+    k = np.arange(1, kmax + 1)
+    out = (-1j * k, 1j * TWO_PI * k)
+    for x in out:
+        x.setflags(write=False)
+    return out
+
+
 def _powers(c, t):
     """``e^{int}`` for ``n = 1..c.size-1`` (rows: phases)."""
-    return np.exp(t[:, None] * (1j * np.arange(1, c.size)))
+    return np.exp(t[:, None] * _orders(c.size))
 
 
 def _values(c, t):
@@ -55,7 +73,7 @@ def _value_slope(c, t):
     """The signal and its first derivative at the phase ``t`` (a float)."""
     if c.size == 1:
         return c[0].real, 0.0
-    n1 = 1j * np.arange(1, c.size)
+    n1 = _orders(c.size)
     p = np.exp(t * n1) * c[1:]
     return c[0].real + 2.0 * float(p.sum().real), 2.0 * float((n1 * p).sum().real)
 
@@ -64,16 +82,17 @@ def _brackets(d, levels):
     """Grid cells ``[i, i+1]`` (cyclic) where the samples ``d`` cross a level: the cell
     indices, the level of each and the offsets ``d - level`` at both ends."""
     n_grid = d.size
-    lev = np.asarray(levels, dtype=float)
-    s = d[None, :] - lev[:, None]
-    above = s > 0.0
-    nxt = np.empty_like(above)
-    nxt[:, :-1] = above[:, 1:]
-    nxt[:, -1] = above[:, 0]
-    which, i = np.nonzero(above != nxt)
+    lev = np.array(levels, dtype=float)
+    # d - level > 0 exactly when d > level (IEEE subtraction keeps the sign), and the
+    # offsets are the same subtractions, taken at the bracketing samples only
+    above = np.empty((lev.size, n_grid + 1), dtype=bool)
+    np.greater(d, lev[:, None], out=above[:, :n_grid])
+    above[:, n_grid] = above[:, 0]
+    which, i = np.nonzero(above[:, :-1] != above[:, 1:])
     j = i + 1
     j[j == n_grid] = 0
-    return i, lev[which], s[which, i], s[which, j]
+    level = lev[which]
+    return i, level, d[i] - level, d[j] - level
 
 
 def _crossings(c, d, levels):
@@ -88,11 +107,11 @@ def _crossings(c, d, levels):
     if i.size == 0:
         return np.empty(0)
     h = TWO_PI / d.size
-    tiny = 64.0 * _EPS * (np.abs(level) + 2.0 * np.sum(np.abs(c)))
+    tiny = 64.0 * _EPS * (np.abs(level) + 2.0 * np.abs(c).sum())
     lo = i * h
     t = lo + h * flo / (flo - fhi)
     if c.size > 1:
-        n1 = 1j * np.arange(1, c.size)
+        n1 = _orders(c.size)
         W = np.empty((c.size - 1, 2), dtype=np.complex128)  # value and slope, doubled
         W[:, 0] = 2.0 * c[1:]
         W[:, 1] = n1 * W[:, 0]
@@ -110,8 +129,9 @@ def _crossings(c, d, levels):
         bad = ~(converged & (t >= lo) & (t <= lo + h))
     else:
         bad = np.ones(i.size, dtype=bool)  # a constant crosses nothing (no bracket either)
-    for k in np.flatnonzero(bad):
-        t[k] = _safeguarded(c, level[k], lo[k], flo[k], fhi[k], h, tiny[k])
+    if bad.any():
+        for k in np.flatnonzero(bad):
+            t[k] = _safeguarded(c, level[k], lo[k], flo[k], fhi[k], h, tiny[k])
     return np.mod(t, TWO_PI)
 
 
@@ -171,14 +191,14 @@ def _indicator_sums(starts, states, wanted, kmax):
     bounds = np.empty(m + 1)  # segment i runs from bounds[i] to bounds[i+1]
     bounds[:m] = starts
     bounds[m] = starts[0] + TWO_PI
-    sel = (states[None, :] == np.asarray(wanted)[:, None]).astype(float)
+    sel = (states[None, :] == np.array(wanted)[:, None]).astype(float)
     weights = np.zeros((len(wanted), m + 1))
     weights[:, :m] = sel
     weights[:, 1:] -= sel
-    k = np.arange(1, kmax + 1)
+    mik, denom = _indicator_orders(kmax)
     out = np.empty((len(wanted), kmax + 1), dtype=np.complex128)
-    out[:, 1:] = (weights @ np.exp(bounds[:, None] * (-1j * k))) / (1j * TWO_PI * k)
-    out[:, 0] = sel @ np.diff(bounds) / TWO_PI
+    out[:, 1:] = (weights @ np.exp(bounds[:, None] * mik)) / denom
+    out[:, 0] = sel @ (bounds[1:] - bounds[:-1]) / TWO_PI
     return out
 
 
@@ -329,14 +349,16 @@ def extremes(c, x):
     t = TWO_PI * np.array([i_min, i_max], dtype=float) / n_grid
     if c.size > 1:
         lim = np.pi / n_grid
-        n1 = 1j * np.arange(1, c.size)
+        n1 = _orders(c.size)
         W = np.empty((c.size - 1, 2), dtype=np.complex128)
         W[:, 0] = n1 * c[1:]
         W[:, 1] = n1 * W[:, 0]
         for _ in range(8):
             V = (np.exp(t[:, None] * n1) @ W).real
             d2 = V[:, 1]
-            step = np.clip(V[:, 0] / np.where(d2 != 0.0, d2, np.inf), -lim, lim)
+            # np.clip's bounds, without its wrapper (NaN propagates the same)
+            step = np.minimum(np.maximum(V[:, 0] / np.where(d2 != 0.0, d2, np.inf), -lim),
+                              lim)
             t = t - step
             if np.abs(step).max() <= 1e-14:
                 break

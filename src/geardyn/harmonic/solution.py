@@ -169,7 +169,14 @@ class PeriodicSolution(Outcome):
         if out is None:
             c = (self.element_coordinate_coefficients(index) if which == "q"
                  else self.element_u_coefficients(index))
-            out = self._memo[key] = _extremes(c)
+            # without an offset u and q have the same coefficients (bit for bit): one search
+            other = self._memo.get(("extremes-of", index, "u" if which == "q" else "q"))
+            if other is not None and np.array_equal(other[0], c):
+                out = other[1]
+            else:
+                out = _extremes(c)
+            self._memo[key] = out
+            self._memo[("extremes-of", index, which)] = (c, out)
         return out
 
     def contact_segments(self, index: int = 0) -> ContactSegments:
