@@ -188,7 +188,7 @@ class Continuation:
                 self.last_residual = float("inf")
                 return y, it, False, (None, None, None)
             scale = self.problem.scale(y[:-1], y[-1])
-            norm = float(np.max(np.abs(R)) / scale)
+            norm = float(np.abs(R).max() / scale)
             self.last_residual = norm
             if not np.isfinite(norm):
                 return y, it, False, (R, JA, Jl)
@@ -201,7 +201,9 @@ class Continuation:
                 dA = JA.solve(-R) if not isinstance(JA, np.ndarray) else _solve(JA, -R)
                 y[:-1] += dA
                 continue
-            rhs = np.concatenate([-R, [-self._dot(t, y - y_pred)]])
+            rhs = np.empty(R.size + 1)
+            np.negative(R, out=rhs[:-1])
+            rhs[-1] = -self._dot(t, y - y_pred)
             y = y + self._bordered(JA, Jl, row, t[-1], rhs)
         return y, self.options.max_corrector, False, (R, JA, Jl)
 

@@ -387,7 +387,7 @@ class HBProblem:
         self._forcing_pair(omega)
         p_max = self._forcing_cache[3]
         KA = self._klin_small @ self.split(A)
-        return float(max(p_max, np.max(np.abs(KA), initial=0.0), 1e-300))
+        return float(max(p_max, np.abs(KA).max(initial=0.0), 1e-300))
 
 
 def _add_kron(J: np.ndarray, small: np.ndarray, T: np.ndarray) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -231,6 +232,12 @@ class PeriodicSolution(Outcome):
         }
 
 
+@lru_cache(maxsize=64)
+def _extremes_grid(degree: int) -> int:
+    """Samples of the dense grid of :func:`_extremes`: a power of two, 16 per harmonic."""
+    return int(2 ** int(np.ceil(np.log2(max(64, 16 * degree)))))
+
+
 def _extremes(real: np.ndarray) -> tuple[float, float]:
     """Min and max of a real trigonometric polynomial: dense grid, then Newton on ``x' = 0``
     (8 steps clipped to half a grid cell; kernel: ``_kernels.extremes``)."""
@@ -242,7 +249,7 @@ def _extremes(real: np.ndarray) -> tuple[float, float]:
     degree = c.size - 1
     if degree == 0:
         return float(c[0].real), float(c[0].real)
-    n_grid = int(2 ** int(np.ceil(np.log2(max(64, 16 * degree)))))
+    n_grid = _extremes_grid(degree)
     x = np.fft.irfft(kn.spectrum(c, n_grid), n_grid)
     lo, hi = kn.extremes(c, x)
     return float(lo), float(hi)
