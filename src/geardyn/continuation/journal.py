@@ -24,7 +24,7 @@ from geardyn.continuation.driver import BranchPoint, SpecialPoint
 
 
 def _floats(a) -> list[float]:
-    return [float(v) for v in np.asarray(a, dtype=float).ravel()]
+    return np.asarray(a, dtype=float).ravel().tolist()  # Python floats, the same values
 
 
 def _complex(values) -> list[list[float]]:
@@ -180,8 +180,9 @@ class Journal:
                 fh.truncate(good)
         return records
 
-    def append(self, record: dict[str, Any]) -> dict:
-        """Write ``record``; return it as read back (JSON round trip)."""
+    def append(self, record: dict[str, Any], part: str | None = None) -> Any:
+        """Write ``record``; return it as read back (JSON round trip), or only its item
+        ``part`` as read back (the same value, without parsing the rest)."""
         line = json.dumps(record, separators=(",", ":"))  # NaN round-trips in Python
         if self._fh is None:
             self._fh = open(self.path, "ab")  # noqa: SIM115 - kept open for the run
@@ -189,6 +190,8 @@ class Journal:
         self._fh.flush()
         if self.sync:
             os.fsync(self._fh.fileno())
+        if part is not None:
+            return json.loads(json.dumps(record[part], separators=(",", ":")))
         return json.loads(line)
 
     def clear(self) -> None:

@@ -744,7 +744,7 @@ class _Study:
                     rec["dir"] = int(cont.options.direction)
                 with interrupts.deferred():  # the journal and the rows stay in step
                     # the row as read back: a resumed run restores exactly these bytes
-                    row = self.journal.append(rec)["row"]
+                    row = self.journal.append(rec, part="row")
                     n_special[0] = len(cont.special_points)
                     rows.append(row)
                     mults.append(mu)
