@@ -69,7 +69,8 @@ class ContactSchedule:
 
     @property
     def durations(self) -> np.ndarray:
-        return np.diff(self.breaks)
+        b = self.breaks
+        return b[1:] - b[:-1]  # np.diff, without its wrapper
 
     @property
     def n_intervals(self) -> int:
