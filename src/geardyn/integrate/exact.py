@@ -204,7 +204,6 @@ class _Static:
     base: np.ndarray
     crow: np.ndarray
     forcing: tuple
-    forcing_arr: np.ndarray
     w_r: float
     c_norm: float
     e_norm: np.ndarray
@@ -278,17 +277,156 @@ def _static(system: System) -> _Static:
     e_norm[0] = float(np.sum(ml_norm * (np.abs(EO[:, 0]) + gap)))
     for j in range(m):
         e_norm[1 + j] = float(np.sum(ml_norm * np.hypot(EO[:, 1 + 2 * j], EO[:, 2 + 2 * j])))
-    forcing_arr = np.array(forcing, dtype=float).reshape(-1, 6)
     st = _Static(n=n, m=m, N=N, ne=ne, hs=hs_int.astype(float), hs_int=hs_int, Minv=Minv,
                  MK=MK, MC=MC, ML=ML, WC=WC, EO=EO, gap=gap, nonlin=nonlin,
                  base=np.where(nonlin == 1, 0, 1).astype(np.int64), crow=crow,
-                 forcing=tuple(forcing), forcing_arr=forcing_arr, w_r=w_r,
+                 forcing=tuple(forcing), w_r=w_r,
                  c_norm=float(np.linalg.norm(MC, 2)),
                  e_norm=e_norm)
     if len(_STATIC) >= 16:
         _STATIC.pop(next(iter(_STATIC)))
     _STATIC[id(system)] = (system, st)
     return st
+
+
+# ---- set-up of a propagator (NumPy: once per propagator, not worth compiling) --------------------
+def _frequency_arrays(st: _Static, W: float):
+    """The frequency-dependent arrays of a propagator: ``MF = M^-1 [F0, Fc_1, Fs_1, ...]``
+    with ``W**omega_power``, its ``W``-derivative ``MFW``, the scaling ``d`` (x by the highest
+    stiffness rate ``w_r``, each oscillator pair by its largest coupling into the
+    accelerations over ``w_r``) and the rates ``om = h_j W``."""
+    n, m = st.n, st.m
+    no = 1 + 2 * m
+    F = np.zeros((n, no))
+    Fw = np.zeros((n, no))
+    for dof, cc, cs, fc, fs, pw in st.forcing:
+        scale = W**pw
+        rate = pw * W ** (pw - 1.0) if pw != 0.0 else 0.0
+        F[dof, cc] += scale * fc
+        Fw[dof, cc] += rate * fc
+        if cs >= 0:
+            F[dof, cs] += scale * fs
+            Fw[dof, cs] += rate * fs
+    MF = np.ascontiguousarray(st.Minv @ F)
+    MFW = np.ascontiguousarray(st.Minv @ Fw)
+    om = st.hs * W
+    top = float(np.max(om)) if m else 0.0
+    w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, top, 1.0)
+    # the coupling of each oscillator group (the constant, then each cos/sin pair)
+    cq = np.empty(1 + m)
+    cq[0] = math.sqrt(float(np.sum(MF[:, 0] ** 2)))
+    for q in range(1, 1 + m):
+        cq[q] = math.sqrt(float(np.sum(MF[:, 2 * q - 1 : 2 * q + 1] ** 2)))
+    cq += st.e_norm
+    v = np.where(cq > 0.0, cq / w_r, 1.0)
+    d = np.concatenate([np.full(n, w_r), np.ones(n), v[:1], np.repeat(v[1:], 2)])
+    return MF, MFW, d, om
+
+
+def _norm_bound(st: _Static, L: np.ndarray, d: np.ndarray) -> float:
+    """A bound on ``|D L_s D^-1|_F`` over every contact state: the base state (every nonlinear
+    element in the gap; its generator ``L``) plus, per element, the larger norm of its
+    increment to either flank (triangle inequality). The increment of element ``e`` to state
+    ``s_e`` is ``-k0 M^-1 load_e w_e^T`` on the ``x`` columns and ``k0 M^-1 load_e (E_e + s_e
+    b_e)`` on the oscillator columns (:func:`._exact_kernels.build_generator`)."""
+    n = st.n
+    n2 = 2 * n
+    bound = math.sqrt(float(np.sum((d[:, None] * L / d[None, :]) ** 2)))
+    rows = d[n:n2, None]  # the increments live on the v rows
+    for e in np.flatnonzero(st.nonlin):
+        inc = 0.0
+        for se in (-1, 1):
+            dx = -np.outer(st.ML[e], st.WC[e])
+            do = np.outer(st.ML[e], st.EO[e])
+            do[:, 0] += st.ML[e] * (se * st.gap[e])
+            acc = float(np.sum((rows * dx / d[None, :n]) ** 2)
+                        + np.sum((rows * do / d[None, n2:]) ** 2))
+            inc = max(inc, math.sqrt(acc))
+        bound += inc
+    return bound
+
+
+def _osc_table(nsp: int, hs: np.ndarray) -> np.ndarray:
+    """``table[k] = [1, cos(2 pi r_jk / nsp), sin(...), ...]`` with ``r_jk = h_j k mod nsp``:
+    the exact oscillator states at the grid points of one period (each angle's cosine and
+    sine computed once, never by a recurrence)."""
+    ang = (2.0 * math.pi / nsp) * np.arange(nsp)
+    c, s = np.cos(ang), np.sin(ang)
+    table = np.empty((nsp, 1 + 2 * hs.size))
+    table[:, 0] = 1.0
+    r = (np.arange(nsp)[:, None] * hs[None, :]) % nsp
+    table[:, 1::2] = c[r]
+    table[:, 2::2] = s[r]
+    return table
+
+
+#: up to this many nonlinear elements the static state tries every contact combination
+#: (3^n small solves); above, an active-set iteration (each combination's solution sets the
+#: next one's states) that a monotone dead-zone system settles in a few solves
+STATIC_ENUMERATE_MAX = 6
+
+
+def _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s):
+    """Solve the static equations of contact states ``s``: ``x``, the largest violation of
+    those states by ``x`` (``inf`` for a singular system) and the deflection scale."""
+    on = s != 0
+    A = MK + ML[on].T @ WC[on]
+    b = MF0 + ML[on].T @ (E0[on] + s[on] * gap[on])
+    try:
+        x = np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        return None, math.inf, 1.0
+    u = WC @ x - E0
+    nl = nonlin != 0
+    viol = np.where(s > 0, gap - u, np.where(s < 0, u + gap, np.abs(u) - gap))
+    viol = float(np.max(viol[nl], initial=0.0))
+    umax = float(np.max(np.abs(u[nl]), initial=1.0))
+    return x, viol, umax
+
+
+def _static_state(MK, MF0, ML, WC, E0, gap, nonlin) -> np.ndarray:
+    """Equilibrium at rest under the mean loads: for a contact state ``s`` (nonlinear elements
+    only) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e (E0_e +
+    s_e b_e)`` (all divided by ``M``) and return the first ``x`` consistent with its own
+    states (else the least inconsistent, else zero). Up to :data:`STATIC_ENUMERATE_MAX`
+    nonlinear elements every state in turn (base 3), above that the active-set iteration from
+    all elements in contact on the loaded flank."""
+    n = MK.shape[0]
+    ne = ML.shape[0]
+    nl = int(np.sum(nonlin))
+    best, out = math.inf, np.zeros(n)
+    if nl > STATIC_ENUMERATE_MAX:
+        s = np.ones(ne, dtype=np.int64)
+        for _ in range(8 * nl + 8):
+            x, viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s)
+            if x is None:
+                break
+            if viol <= 1e-12 * umax:
+                return x
+            if viol < best:
+                best, out = viol, x
+            u = WC @ x - E0
+            new = np.where(u > gap, 1, np.where(u < -gap, -1, 0))
+            new = np.where(nonlin == 0, s, new)
+            if np.array_equal(new, s):
+                break
+            s = new
+        return out
+    idx = np.flatnonzero(nonlin)
+    for code in range(3**nl):
+        s = np.ones(ne, dtype=np.int64)
+        rem = code
+        for e in idx:
+            s[e] = rem % 3 - 1
+            rem //= 3
+        x, viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s)
+        if x is None or not math.isfinite(viol):
+            continue
+        if viol <= 1e-12 * umax:
+            return x
+        if viol < best:
+            best, out = viol, x
+    return out
 
 
 class ExactPropagator:
@@ -313,12 +451,7 @@ class ExactPropagator:
         n, m, N, ne = st.n, st.m, st.N, st.ne
         self.n, self.m, self.N, self.n_elements = n, m, N, ne
         self._static = st
-        MF = np.empty((n, 1 + 2 * m))
-        MFW = np.empty((n, 1 + 2 * m))
-        d = np.empty(N)
-        om = np.empty(m)
-        K.setup_frequency(W, st.forcing_arr, st.Minv, st.w_r, st.c_norm, st.e_norm, st.hs, n,
-                          MF, MFW, d, om)
+        MF, MFW, d, om = _frequency_arrays(st, W)
         self.scaling = d
         T = 2.0 * np.pi / W
         self.period = T
@@ -328,9 +461,9 @@ class ExactPropagator:
                            np.zeros((1, 1 + 2 * m)), st.crow, st.crow, np.zeros(ne),
                            np.zeros((1, ne)), np.zeros((1, ne)), 0.0)
         sysi0 = (n, m, 1, st.nonlin)
-        bound = K.norm_bound(st.base, sysf0, sysi0, L)
-        self.norm_bound = float(bound)
-        n_min = max(1, int(math.ceil(T * bound / options.step_norm)))
+        K.build_generator(st.base, sysf0, sysi0, L)
+        self.norm_bound = _norm_bound(st, L, d)
+        n_min = max(1, int(math.ceil(T * self.norm_bound / options.step_norm)))
         if align is not None:
             require(isinstance(align, int | np.integer) and align >= 1, "steps_per_period",
                     "an integer >= 1", align)
@@ -340,13 +473,11 @@ class ExactPropagator:
         self.steps_per_period = nsp
         self.align = align
         self.h = h = T / nsp
-        table = np.empty((nsp, 1 + 2 * m))
-        K.osc_table(nsp, st.hs_int, table)
+        table = _osc_table(nsp, st.hs_int)
         self._table = table
         crow = st.crow
-        cdrow = np.empty((ne, N))  # u' = c L y: the same in every contact state (u is C^1)
-        ctn = np.empty(ne)
-        K.gap_rows(crow, L, d, cdrow, ctn)
+        cdrow = crow @ L  # u' = c L y: the same in every contact state (u is C^1)
+        ctn = np.sqrt(np.sum((crow / d) ** 2, axis=1))  # |c_e / d|_2
         self._crow, self._cdrow = crow, cdrow
         self._nonlin = st.nonlin
         self._gap = st.gap
@@ -416,10 +547,17 @@ class ExactPropagator:
     def classify(self, z: np.ndarray, tau: float = 0.0) -> np.ndarray:
         """Contact states at ``(z, tau)``; on a threshold the sign of ``u'`` (then ``u''``)
         decides, and the resolution of the first step corrects what these cannot."""
-        y = self.augment(z, tau)
-        s = np.empty(self.n_elements, dtype=np.int64)
-        K.classify(y, self._crow, self._cdrow, self._gap, self._nonlin, s)
-        return s
+        return self._classify(self.augment(z, tau))
+
+    def _classify(self, y: np.ndarray) -> np.ndarray:
+        """Contact states at the augmented state ``y``; on a threshold the sign of ``u'``
+        decides (the resolution of the first step corrects what it cannot: a start on the
+        threshold is divided out)."""
+        u, du, b = self._crow @ y, self._cdrow @ y, self._gap
+        s = np.where(u > b, 1, np.where(u < -b, -1, 0))
+        s = np.where((s == 0) & (u == b) & (du > 0.0), 1, s)
+        s = np.where((s == 0) & (u == -b) & (du < 0.0), -1, s)
+        return np.where(self._nonlin == 0, 1, s).astype(np.int64)
 
     def generator(self, s) -> np.ndarray:
         """``L_s`` of contact states ``s`` (module docstring)."""
@@ -432,11 +570,10 @@ class ExactPropagator:
         per contact state ``s``, ``K_s x = B_s[:, 0]`` (the constant column of the generator),
         the first ``s`` whose solution is consistent with itself (as
         :func:`~geardyn.integrate.static_equilibrium`, which it reproduces;
-        :func:`._exact_kernels.static_state`)."""
+        :func:`_static_state`)."""
         st = self._static
-        x = np.empty(self.n)
-        K.static_state(st.MK, np.ascontiguousarray(self._sysf[2][:, 0]), st.ML, st.WC,
-                       np.ascontiguousarray(st.EO[:, 0]), st.gap, st.nonlin, x)
+        x = _static_state(st.MK, self._sysf[2][:, 0], st.ML, st.WC, st.EO[:, 0], st.gap,
+                          st.nonlin)
         return np.concatenate([x, np.zeros(self.n)])
 
     def generator_cached(self, s) -> np.ndarray:
@@ -514,8 +651,7 @@ class ExactPropagator:
         k0, th0 = self._grid(tau0)
         y = np.concatenate([z0, self.oscillators(tau0)])
         if s0 is None:
-            s = np.empty(self.n_elements, dtype=np.int64)
-            K.classify(y, self._crow, self._cdrow, self._gap, self._nonlin, s)
+            s = self._classify(y)
         else:
             s = np.array(s0, dtype=np.int64)
         Y = (np.zeros((n2, 0)) if tangent is None
