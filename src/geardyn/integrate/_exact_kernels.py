@@ -12,7 +12,10 @@ matrices it builds on first use (:func:`ensure_slot`) and the shooting orbit's k
 What runs once per propagator (the frequency arrays, the grid's norm bound, the oscillator
 table, the static state, the classification of a start) is NumPy in
 :mod:`geardyn.integrate.exact`: compiling it cost seconds on a fresh clone, running it costs
-microseconds.
+microseconds. Compilation time grows with the code numba and LLVM see, and a helper with
+``inline="always"`` is copied (and typed again) at every call site, so only the helpers of
+the common path of a grid step are inlined; the rest are ordinary calls (LLVM still inlines
+the small ones).
 
 Tuples passed to every kernel (built once per propagator in Python):
 
@@ -323,7 +326,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
 
 
 # ---- root isolation on a step --------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _horner(a, j0, deg, t):
     """``q(t) = sum_k a[j0 + k] t^k`` (``k <= deg``), ``q'(t)`` and ``sum |a_k t^k|``."""
     f = a[j0 + deg]
@@ -336,7 +339,7 @@ def _horner(a, j0, deg, t):
     return f, df, mag
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _polish(a, j0, deg, lo, hi, qlo, qhi):
     """Root of ``q`` in ``[lo, hi]`` where ``q`` is monotone decreasing, ``q(hi) < 0``:
     safeguarded Newton (from the regula-falsi point) until ``|q|`` is at its evaluation
@@ -364,7 +367,7 @@ def _polish(a, j0, deg, lo, hi, qlo, qhi):
     return t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters):
     """First ``t`` in ``[0, 1]`` where ``G(t) = sum_k a_k t^k`` goes below ``-m``, located at
     its zero crossing to round-off; ``-1`` if ``G >= -m`` on all of ``[0, 1]``.
@@ -379,6 +382,11 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
     ``< -m`` and whose coefficients decrease (the derivative's coefficients ``<= 0``) holds
     exactly the first crossing, which Newton polishes. Intervals are visited in time order,
     so the crossing found is the first.
+
+    Inlined in the run loop up to the two cheap tests that settle nearly every call (an
+    ordinary call here cost ~10% of the throughput: its array arguments are reference counts
+    taken and dropped per call); the polish and the subdivision are ordinary calls (they run
+    at an event or a near-graze only).
     """
     j0 = 0
     if strip or abs(a[0]) <= m:
@@ -405,6 +413,13 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
             dhi += k * abs(a[j0 + k])
         if dhi < 0.0:
             return _polish(a, j0, dq, 0.0, 1.0, a[j0], q1)
+    return _bernstein_root(a, j0, dq, m, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
+
+
+@njit(cache=True, fastmath=FMA)
+def _bernstein_root(a, j0, dq, m, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters):
+    """The Bernstein subdivision of :func:`first_root` on ``q(t) = sum_k a[j0 + k] t^k``
+    (``k <= dq``): its first crossing below ``-m`` in ``[0, 1]``, else ``-1``."""
     # Bernstein coefficients c_i = sum_k C(i, k) / C(dq, k) a_k
     for k in range(dq + 1):
         tmp_l[k] = a[j0 + k] / binom[dq, k]
@@ -537,7 +552,7 @@ def _dot(a, b):
 
 
 # ---- one step: resolution by Taylor polynomials -------------------------------------------------
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _taylor_vectors(M, slot, P, n2, x, nx, V):
     """``V[k n2 + i] = sum_{j < nx} M[slot, j, k n2 + i] x[j]`` for ``k <= P``: the Taylor
     vectors ``M_k x`` of the stored powers (``M[slot, j, k n2 + i] = (M_k)_ij``), one contiguous
@@ -551,7 +566,7 @@ def _taylor_vectors(M, slot, P, n2, x, nx, V):
             V[m] += M[slot, j, m] * xj
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _horner_vectors(V, P, n2, r, out):
     """``out[i] = sum_{k <= P} r^k V[k n2 + i]``."""
     for i in range(n2):
@@ -702,7 +717,7 @@ def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
     return lo, hi
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _flush_tangent(Pw, slot, m, Y, Ybuf):
     """``Y <- Phi^m Y`` for ``m`` pending full steps of one state, by the binary digits of
     ``m`` (the powers commute)."""
@@ -878,7 +893,10 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
             # switching the contact state at every crossing; moved is False when nothing was
             # advanced (no crossing, no partial start): the exact full step is taken below.
             # Written out here, not a function: an inlined function's tuple items and array
-            # arguments are reference counts taken and dropped on every call.
+            # arguments are reference counts taken and dropped on every call. (Nor does a
+            # function of its own compile faster: numba links a callee's module into every
+            # caller and LLVM optimises and generates its code again there; measured, the
+            # total was no smaller.)
             status = STATUS_OK
             tau_k = (k // nsp) * T + kc * h
             forced = -1
