@@ -204,11 +204,15 @@ class _Static:
     base: np.ndarray
     crow: np.ndarray
     forcing: tuple
+    #: ``(omega_power, M^-1 F_p)``: the forcing matrix of each power, ``MF = sum W^p M^-1 F_p``
+    mf_terms: tuple
     w_r: float
     c_norm: float
     e_norm: np.ndarray
     #: events per grid step seen so far (sizes the event buffers of the next runs)
     hints: dict = field(default_factory=dict)
+    #: oscillator tables by steps per period (a continuation's grids repeat)
+    tables: dict = field(default_factory=dict)
 
 
 _STATIC: dict[int, tuple[System, _Static]] = {}
@@ -270,6 +274,13 @@ def _static(system: System) -> _Static:
         else:
             j = col[f.harmonic]
             forcing.append((f.dof - 1, 1 + 2 * j, 2 + 2 * j, f.cos, f.sin, f.omega_power))
+    terms: dict[float, np.ndarray] = {}
+    for dof, cc, cs, fc, fs, pw in forcing:
+        F = terms.setdefault(float(pw), np.zeros((n, 1 + 2 * m)))
+        F[dof, cc] += fc
+        if cs >= 0:
+            F[dof, cs] += fs
+    mf_terms = tuple((pw, Minv @ F) for pw, F in terms.items())
     K_all = MK + (ML.T @ WC if ne else 0.0)
     w_r = math.sqrt(max(np.linalg.norm(MK, 2), np.linalg.norm(K_all, 2)))
     ml_norm = np.linalg.norm(ML, axis=1) if ne else np.zeros(0)
@@ -280,7 +291,7 @@ def _static(system: System) -> _Static:
     st = _Static(n=n, m=m, N=N, ne=ne, hs=hs_int.astype(float), hs_int=hs_int, Minv=Minv,
                  MK=MK, MC=MC, ML=ML, WC=WC, EO=EO, gap=gap, nonlin=nonlin,
                  base=np.where(nonlin == 1, 0, 1).astype(np.int64), crow=crow,
-                 forcing=tuple(forcing), w_r=w_r,
+                 forcing=tuple(forcing), mf_terms=mf_terms, w_r=w_r,
                  c_norm=float(np.linalg.norm(MC, 2)),
                  e_norm=e_norm)
     if len(_STATIC) >= 16:
@@ -294,32 +305,28 @@ def _frequency_arrays(st: _Static, W: float):
     """The frequency-dependent arrays of a propagator: ``MF = M^-1 [F0, Fc_1, Fs_1, ...]``
     with ``W**omega_power``, its ``W``-derivative ``MFW``, the scaling ``d`` (x by the highest
     stiffness rate ``w_r``, each oscillator pair by its largest coupling into the
-    accelerations over ``w_r``) and the rates ``om = h_j W``."""
+    accelerations over ``w_r``) and the rates ``om = h_j W``. (A few whole-array operations:
+    a frequency continuation builds a propagator at every corrector step.)"""
     n, m = st.n, st.m
-    no = 1 + 2 * m
-    F = np.zeros((n, no))
-    Fw = np.zeros((n, no))
-    for dof, cc, cs, fc, fs, pw in st.forcing:
-        scale = W**pw
-        rate = pw * W ** (pw - 1.0) if pw != 0.0 else 0.0
-        F[dof, cc] += scale * fc
-        Fw[dof, cc] += rate * fc
-        if cs >= 0:
-            F[dof, cs] += scale * fs
-            Fw[dof, cs] += rate * fs
-    MF = np.ascontiguousarray(st.Minv @ F)
-    MFW = np.ascontiguousarray(st.Minv @ Fw)
+    MF = np.zeros((n, 1 + 2 * m))
+    MFW = np.zeros((n, 1 + 2 * m))
+    for pw, MFp in st.mf_terms:
+        MF += W**pw * MFp
+        if pw != 0.0:
+            MFW += (pw * W ** (pw - 1.0)) * MFp
     om = st.hs * W
     top = float(np.max(om)) if m else 0.0
     w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, top, 1.0)
     # the coupling of each oscillator group (the constant, then each cos/sin pair)
-    cq = np.empty(1 + m)
-    cq[0] = math.sqrt(float(np.sum(MF[:, 0] ** 2)))
-    for q in range(1, 1 + m):
-        cq[q] = math.sqrt(float(np.sum(MF[:, 2 * q - 1 : 2 * q + 1] ** 2)))
-    cq += st.e_norm
+    col = np.sum(MF * MF, axis=0)
+    cq = np.sqrt(np.concatenate([col[:1], col[1::2] + col[2::2]])) + st.e_norm
     v = np.where(cq > 0.0, cq / w_r, 1.0)
-    d = np.concatenate([np.full(n, w_r), np.ones(n), v[:1], np.repeat(v[1:], 2)])
+    d = np.empty(2 * n + 1 + 2 * m)
+    d[:n] = w_r
+    d[n : 2 * n] = 1.0
+    d[2 * n] = v[0]
+    d[2 * n + 1 :: 2] = v[1:]
+    d[2 * n + 2 :: 2] = v[1:]
     return MF, MFW, d, om
 
 
@@ -328,21 +335,19 @@ def _norm_bound(st: _Static, L: np.ndarray, d: np.ndarray) -> float:
     element in the gap; its generator ``L``) plus, per element, the larger norm of its
     increment to either flank (triangle inequality). The increment of element ``e`` to state
     ``s_e`` is ``-k0 M^-1 load_e w_e^T`` on the ``x`` columns and ``k0 M^-1 load_e (E_e + s_e
-    b_e)`` on the oscillator columns (:func:`._exact_kernels.build_generator`)."""
+    b_e)`` on the oscillator columns (:func:`._exact_kernels.build_generator`): an outer
+    product, whose Frobenius norm is the product of its factors' norms; the larger flank is
+    the one with ``|E0_e + s_e b_e| = |E0_e| + b_e``."""
     n = st.n
     n2 = 2 * n
     bound = math.sqrt(float(np.sum((d[:, None] * L / d[None, :]) ** 2)))
-    rows = d[n:n2, None]  # the increments live on the v rows
-    for e in np.flatnonzero(st.nonlin):
-        inc = 0.0
-        for se in (-1, 1):
-            dx = -np.outer(st.ML[e], st.WC[e])
-            do = np.outer(st.ML[e], st.EO[e])
-            do[:, 0] += st.ML[e] * (se * st.gap[e])
-            acc = float(np.sum((rows * dx / d[None, :n]) ** 2)
-                        + np.sum((rows * do / d[None, n2:]) ** 2))
-            inc = max(inc, math.sqrt(acc))
-        bound += inc
+    nl = st.nonlin != 0
+    if np.any(nl):
+        a2 = np.sum((d[n:n2] * st.ML[nl]) ** 2, axis=1)  # the increments live on the v rows
+        bx2 = np.sum((st.WC[nl] / d[:n]) ** 2, axis=1)
+        bo2 = np.sum((st.EO[nl, 1:] / d[n2 + 1 :]) ** 2, axis=1)
+        b0 = (np.abs(st.EO[nl, 0]) + st.gap[nl]) / d[n2]
+        bound += float(np.sum(np.sqrt(a2 * (bx2 + b0 * b0 + bo2))))
     return bound
 
 
@@ -473,7 +478,11 @@ class ExactPropagator:
         self.steps_per_period = nsp
         self.align = align
         self.h = h = T / nsp
-        table = _osc_table(nsp, st.hs_int)
+        table = st.tables.get(nsp)
+        if table is None:
+            if len(st.tables) >= 8:
+                st.tables.pop(next(iter(st.tables)))
+            table = st.tables[nsp] = _osc_table(nsp, st.hs_int)
         self._table = table
         crow = st.crow
         cdrow = crow @ L  # u' = c L y: the same in every contact state (u is C^1)
@@ -481,6 +490,7 @@ class ExactPropagator:
         self._crow, self._cdrow = crow, cdrow
         self._nonlin = st.nonlin
         self._gap = st.gap
+        self._nonlin_list, self._gap_list = st.nonlin.tolist(), st.gap.tolist()
         # the oscillator parts of u_e, u_e' and |y~|^2 at every grid point of a period (the
         # grid step forms u, u' at its end from [x, v] and these)
         n2 = 2 * n
@@ -553,11 +563,16 @@ class ExactPropagator:
         """Contact states at the augmented state ``y``; on a threshold the sign of ``u'``
         decides (the resolution of the first step corrects what it cannot: a start on the
         threshold is divided out)."""
-        u, du, b = self._crow @ y, self._cdrow @ y, self._gap
-        s = np.where(u > b, 1, np.where(u < -b, -1, 0))
-        s = np.where((s == 0) & (u == b) & (du > 0.0), 1, s)
-        s = np.where((s == 0) & (u == -b) & (du < 0.0), -1, s)
-        return np.where(self._nonlin == 0, 1, s).astype(np.int64)
+        out = []
+        for u, du, b, nl in zip((self._crow @ y).tolist(), (self._cdrow @ y).tolist(),
+                                self._gap_list, self._nonlin_list, strict=True):
+            if not nl or u > b or (u == b and du > 0.0):
+                out.append(1)
+            elif u < -b or (u == -b and du < 0.0):
+                out.append(-1)
+            else:
+                out.append(0)
+        return np.array(out, dtype=np.int64)
 
     def generator(self, s) -> np.ndarray:
         """``L_s`` of contact states ``s`` (module docstring)."""
