@@ -7,6 +7,16 @@ oscillator block is a rotation, the forcing and offsets enter through the coupli
 See the docstring of :mod:`geardyn.integrate.exact` for the scheme and its guarantee; the
 comments here say why each piece is written the way it is.
 
+Only what runs inside a run is compiled: the run loop (:func:`propagate`), the per-state
+matrices it builds on first use (:func:`ensure_slot`) and the shooting orbit's knot helpers.
+What runs once per propagator (the frequency arrays, the grid's norm bound, the oscillator
+table, the static state, the classification of a start) is NumPy in
+:mod:`geardyn.integrate.exact`: compiling it cost seconds on a fresh clone, running it costs
+microseconds. Compilation time grows with the code numba and LLVM see, and a helper with
+``inline="always"`` is copied (and typed again) at every call site, so only the helpers of
+the common path of a grid step are inlined; the rest are ordinary calls (LLVM still inlines
+the small ones).
+
 Tuples passed to every kernel (built once per propagator in Python):
 
 ``sysf`` (floats): ``MK, MC, MF, MFW, ML, WC, EO, gap, om, d, table, binom, crow, cdrow,
@@ -86,271 +96,6 @@ def build_generator(s, sysf, sysi, L):
         c = 2 * n + 1 + 2 * j
         L[c, c + 1] = -om[j]
         L[c + 1, c] = om[j]
-
-
-@njit(cache=True)
-def norm_bound(base, sysf, sysi, L):
-    """A bound on ``|D L_s D^-1|_F`` over every contact state: the base state (every
-    nonlinear element in the gap; its generator is left in ``L``) plus, per element, the
-    larger norm of its increment to either flank (triangle inequality)."""
-    d = sysf[9]
-    nonlin = sysi[3]
-    N = L.shape[0]
-    build_generator(base, sysf, sysi, L)
-    bound = scaled_norm(L, d)
-    L2 = np.empty((N, N))
-    s = base.copy()
-    for e in range(base.size):
-        if nonlin[e] == 0:
-            continue
-        inc = 0.0
-        for se in (-1, 1):
-            s[e] = se
-            build_generator(s, sysf, sysi, L2)
-            acc = 0.0
-            for i in range(N):
-                for j in range(N):
-                    v = d[i] * (L2[i, j] - L[i, j]) / d[j]
-                    acc += v * v
-            inc = max(inc, math.sqrt(acc))
-        s[e] = base[e]
-        bound += inc
-    return bound
-
-
-@njit(cache=True)
-def setup_frequency(W, forcing, Minv, w_r0, c_norm, e_norm, hs, n, MF, MFW, d, om):
-    """The frequency-dependent arrays of a propagator: ``MF = M^-1 [F0, Fc_1, Fs_1, ...]``
-    with ``W**omega_power``, its ``W``-derivative ``MFW``, the rates ``om = h_j W`` and the
-    scaling ``d`` (x by the highest stiffness rate ``w_r``, each oscillator pair by its
-    largest coupling into the accelerations over ``w_r``). ``forcing`` rows are ``(dof,
-    cos column, sin column or -1, cos, sin, omega_power)``."""
-    no = MF.shape[1]
-    m = (no - 1) // 2
-    F = np.zeros((n, no))
-    Fw = np.zeros((n, no))
-    for r in range(forcing.shape[0]):
-        dof = int(forcing[r, 0])
-        cc = int(forcing[r, 1])
-        cs = int(forcing[r, 2])
-        pw = forcing[r, 5]
-        scale = W**pw
-        rate = pw * W ** (pw - 1.0) if pw != 0.0 else 0.0
-        F[dof, cc] += scale * forcing[r, 3]
-        Fw[dof, cc] += rate * forcing[r, 3]
-        if cs >= 0:
-            F[dof, cs] += scale * forcing[r, 4]
-            Fw[dof, cs] += rate * forcing[r, 4]
-    for i in range(n):
-        for o in range(no):
-            a = 0.0
-            b = 0.0
-            for j in range(n):
-                a += Minv[i, j] * F[j, o]
-                b += Minv[i, j] * Fw[j, o]
-            MF[i, o] = a
-            MFW[i, o] = b
-    top = 0.0
-    for j in range(m):
-        om[j] = hs[j] * W
-        top = max(top, om[j])
-    w_r = w_r0 if w_r0 > 0.0 else max(c_norm, top, 1.0)
-    for i in range(n):
-        d[i] = w_r
-        d[n + i] = 1.0
-    for q in range(1 + m):
-        acc = 0.0
-        cols = 1 if q == 0 else 2
-        for c in range(cols):
-            o = 0 if q == 0 else 2 * q - 1 + c
-            for i in range(n):
-                acc += MF[i, o] * MF[i, o]
-        cq = math.sqrt(acc) + e_norm[q]
-        v = cq / w_r if cq > 0.0 else 1.0
-        if q == 0:
-            d[2 * n] = v
-        else:
-            d[2 * n + 2 * q - 1] = v
-            d[2 * n + 2 * q] = v
-
-
-@njit(cache=True)
-def gap_rows(crow, L, d, cdrow, ctn):
-    """``cdrow = crow L`` (the rows of ``u'``, the same in every state) and ``ctn = |crow/d|``."""
-    ne, N = crow.shape
-    for e in range(ne):
-        acc2 = 0.0
-        for j in range(N):
-            acc = 0.0
-            for i in range(N):
-                acc += crow[e, i] * L[i, j]
-            cdrow[e, j] = acc
-            v = crow[e, j] / d[j]
-            acc2 += v * v
-        ctn[e] = math.sqrt(acc2)
-
-
-#: up to this many nonlinear elements the static state tries every contact combination
-#: (3^n small solves); above, an active-set iteration (each combination's solution sets the
-#: next one's states) that a monotone dead-zone system settles in a few solves
-STATIC_ENUMERATE_MAX = 6
-
-
-@njit(cache=True)
-def _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x):
-    """Solve the static equations of contact states ``s`` into ``x``; the largest violation
-    of those states by ``x`` (``inf`` for a singular system) and the deflection scale."""
-    n = MK.shape[0]
-    ne = ML.shape[0]
-    for i in range(n):
-        b[i] = MF0[i]
-        for j in range(n):
-            A[i, j] = MK[i, j]
-    for e in range(ne):
-        if s[e] == 0:
-            continue
-        for i in range(n):
-            for j in range(n):
-                A[i, j] += ML[e, i] * WC[e, j]
-            b[i] += ML[e, i] * (E0[e] + s[e] * gap[e])
-    # Gaussian elimination with partial pivoting
-    for c in range(n):
-        piv = c
-        for r in range(c + 1, n):
-            if abs(A[r, c]) > abs(A[piv, c]):
-                piv = r
-        if A[piv, c] == 0.0:
-            return math.inf, 1.0
-        if piv != c:
-            for j in range(n):
-                A[c, j], A[piv, j] = A[piv, j], A[c, j]
-            b[c], b[piv] = b[piv], b[c]
-        for r in range(c + 1, n):
-            f = A[r, c] / A[c, c]
-            for j in range(c, n):
-                A[r, j] -= f * A[c, j]
-            b[r] -= f * b[c]
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= A[i, j] * x[j]
-        x[i] = acc / A[i, i]
-    viol = 0.0
-    umax = 1.0
-    for e in range(ne):
-        if nonlin[e] == 0:
-            continue
-        u = -E0[e]
-        for j in range(n):
-            u += WC[e, j] * x[j]
-        umax = max(umax, abs(u))
-        if s[e] > 0:
-            viol = max(viol, gap[e] - u)
-        elif s[e] < 0:
-            viol = max(viol, u + gap[e])
-        else:
-            viol = max(viol, abs(u) - gap[e])
-    return viol, umax
-
-
-@njit(cache=True)
-def static_state(MK, MF0, ML, WC, E0, gap, nonlin, out):
-    """Equilibrium at rest under the mean loads: for a contact state ``s`` (nonlinear elements
-    only) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e
-    (E0_e + s_e b_e)`` (all divided by ``M``) and return the first ``x`` consistent with its own
-    states (else the least inconsistent); 1 if one was consistent. Up to
-    :data:`STATIC_ENUMERATE_MAX` nonlinear elements every state in turn (base 3), above that
-    the active-set iteration from all elements in contact on the loaded flank."""
-    n = MK.shape[0]
-    ne = ML.shape[0]
-    nl = 0
-    for e in range(ne):
-        nl += nonlin[e]
-    A = np.empty((n, n))
-    b = np.empty(n)
-    x = np.empty(n)
-    s = np.empty(ne, dtype=np.int64)
-    best = 1e300
-    found = 0
-    if nl > STATIC_ENUMERATE_MAX:
-        for e in range(ne):
-            s[e] = 1
-        for _ in range(8 * nl + 8):
-            viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x)
-            if viol <= 1e-12 * umax:
-                for i in range(n):
-                    out[i] = x[i]
-                return 1
-            if viol < best:
-                best = viol
-                for i in range(n):
-                    out[i] = x[i]
-                found = 1
-            if not math.isfinite(viol):
-                break
-            changed = False
-            for e in range(ne):
-                if nonlin[e] == 0:
-                    continue
-                u = -E0[e]
-                for j in range(n):
-                    u += WC[e, j] * x[j]
-                se = 1 if u > gap[e] else (-1 if u < -gap[e] else 0)
-                if se != s[e]:
-                    s[e] = se
-                    changed = True
-            if not changed:
-                break
-        if found == 0:
-            for i in range(n):
-                out[i] = 0.0
-        return 0
-    total = 1
-    for _ in range(nl):
-        total *= 3
-    for idx in range(total):
-        rem = idx
-        for e in range(ne):
-            if nonlin[e] == 0:
-                s[e] = 1
-            else:
-                s[e] = rem % 3 - 1
-                rem //= 3
-        viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s, A, b, x)
-        if not math.isfinite(viol):
-            continue
-        if viol <= 1e-12 * umax:
-            for i in range(n):
-                out[i] = x[i]
-            return 1
-        if viol < best:
-            best = viol
-            for i in range(n):
-                out[i] = x[i]
-            found = 1
-    if found == 0:
-        for i in range(n):
-            out[i] = 0.0
-    return 0
-
-
-@njit(cache=True)
-def osc_table(nsp, hs, table):
-    """``table[k] = [1, cos(2 pi r_jk / nsp), sin(...), ...]`` with ``r_jk = h_j k mod nsp``:
-    the exact oscillator states at the grid points of one period (each angle's cosine and
-    sine computed once, by the library functions, never by a recurrence)."""
-    c = np.empty(nsp)
-    s = np.empty(nsp)
-    f = 2.0 * math.pi / nsp
-    for r in range(nsp):
-        c[r] = math.cos(f * r)
-        s[r] = math.sin(f * r)
-    for k in range(nsp):
-        table[k, 0] = 1.0
-        for j in range(hs.size):
-            r = (hs[j] * k) % nsp
-            table[k, 1 + 2 * j] = c[r]
-            table[k, 2 + 2 * j] = s[r]
 
 
 @njit(cache=True)
@@ -581,7 +326,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
 
 
 # ---- root isolation on a step --------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _horner(a, j0, deg, t):
     """``q(t) = sum_k a[j0 + k] t^k`` (``k <= deg``), ``q'(t)`` and ``sum |a_k t^k|``."""
     f = a[j0 + deg]
@@ -594,7 +339,7 @@ def _horner(a, j0, deg, t):
     return f, df, mag
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _polish(a, j0, deg, lo, hi, qlo, qhi):
     """Root of ``q`` in ``[lo, hi]`` where ``q`` is monotone decreasing, ``q(hi) < 0``:
     safeguarded Newton (from the regula-falsi point) until ``|q|`` is at its evaluation
@@ -622,7 +367,7 @@ def _polish(a, j0, deg, lo, hi, qlo, qhi):
     return t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters):
     """First ``t`` in ``[0, 1]`` where ``G(t) = sum_k a_k t^k`` goes below ``-m``, located at
     its zero crossing to round-off; ``-1`` if ``G >= -m`` on all of ``[0, 1]``.
@@ -637,6 +382,11 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
     ``< -m`` and whose coefficients decrease (the derivative's coefficients ``<= 0``) holds
     exactly the first crossing, which Newton polishes. Intervals are visited in time order,
     so the crossing found is the first.
+
+    Inlined in the run loop up to the two cheap tests that settle nearly every call (an
+    ordinary call here cost ~10% of the throughput: its array arguments are reference counts
+    taken and dropped per call); the polish and the subdivision are ordinary calls (they run
+    at an event or a near-graze only).
     """
     j0 = 0
     if strip or abs(a[0]) <= m:
@@ -663,6 +413,13 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
             dhi += k * abs(a[j0 + k])
         if dhi < 0.0:
             return _polish(a, j0, dq, 0.0, 1.0, a[j0], q1)
+    return _bernstein_root(a, j0, dq, m, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
+
+
+@njit(cache=True, fastmath=FMA)
+def _bernstein_root(a, j0, dq, m, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters):
+    """The Bernstein subdivision of :func:`first_root` on ``q(t) = sum_k a[j0 + k] t^k``
+    (``k <= dq``): its first crossing below ``-m`` in ``[0, 1]``, else ``-1``."""
     # Bernstein coefficients c_i = sum_k C(i, k) / C(dq, k) a_k
     for k in range(dq + 1):
         tmp_l[k] = a[j0 + k] / binom[dq, k]
@@ -795,7 +552,7 @@ def _dot(a, b):
 
 
 # ---- one step: resolution by Taylor polynomials -------------------------------------------------
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _taylor_vectors(M, slot, P, n2, x, nx, V):
     """``V[k n2 + i] = sum_{j < nx} M[slot, j, k n2 + i] x[j]`` for ``k <= P``: the Taylor
     vectors ``M_k x`` of the stored powers (``M[slot, j, k n2 + i] = (M_k)_ij``), one contiguous
@@ -809,7 +566,7 @@ def _taylor_vectors(M, slot, P, n2, x, nx, V):
             V[m] += M[slot, j, m] * xj
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _horner_vectors(V, P, n2, r, out):
     """``out[i] = sum_{k <= P} r^k V[k n2 + i]``."""
     for i in range(n2):
@@ -817,29 +574,6 @@ def _horner_vectors(V, P, n2, r, out):
         for kk in range(P - 1, -1, -1):
             acc = acc * r + V[kk * n2 + i]
         out[i] = acc
-
-
-@njit(cache=True)
-def classify(y, crow, cdrow, gap, nonlin, s):
-    """Contact states at ``y``; on a threshold the sign of ``u'`` decides (the resolution of
-    the first step corrects what it cannot: a start on the threshold is divided out)."""
-    for e in range(s.size):
-        if nonlin[e] == 0:
-            s[e] = 1
-            continue
-        u = _dot(crow[e], y)
-        b = gap[e]
-        if u > b:
-            s[e] = 1
-        elif u < -b:
-            s[e] = -1
-        else:
-            s[e] = 0
-            du = _dot(cdrow[e], y)
-            if u == b and du > 0.0:
-                s[e] = 1
-            elif u == -b and du < 0.0:
-                s[e] = -1
 
 
 @njit(cache=True)
@@ -983,7 +717,7 @@ def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
     return lo, hi
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(cache=True, fastmath=FMA)
 def _flush_tangent(Pw, slot, m, Y, Ybuf):
     """``Y <- Phi^m Y`` for ``m`` pending full steps of one state, by the binary digits of
     ``m`` (the powers commute)."""
@@ -1159,7 +893,10 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
             # switching the contact state at every crossing; moved is False when nothing was
             # advanced (no crossing, no partial start): the exact full step is taken below.
             # Written out here, not a function: an inlined function's tuple items and array
-            # arguments are reference counts taken and dropped on every call.
+            # arguments are reference counts taken and dropped on every call. (Nor does a
+            # function of its own compile faster: numba links a callee's module into every
+            # caller and LLVM optimises and generates its code again there; measured, the
+            # total was no smaller.)
             status = STATUS_OK
             tau_k = (k // nsp) * T + kc * h
             forced = -1
