@@ -213,6 +213,8 @@ class _Static:
     hints: dict = field(default_factory=dict)
     #: oscillator tables by steps per period (a continuation's grids repeat)
     tables: dict = field(default_factory=dict)
+    #: the frequency-independent factors of :func:`_norm_bound` (the nonlinear elements')
+    bound_parts: tuple = ()
 
 
 _STATIC: dict[int, tuple[System, _Static]] = {}
@@ -293,7 +295,10 @@ def _static(system: System) -> _Static:
                  base=np.where(nonlin == 1, 0, 1).astype(np.int64), crow=crow,
                  forcing=tuple(forcing), mf_terms=mf_terms, w_r=w_r,
                  c_norm=float(np.linalg.norm(MC, 2)),
-                 e_norm=e_norm)
+                 e_norm=e_norm,
+                 bound_parts=(bool((nonlin != 0).any()), ML[nonlin != 0], WC[nonlin != 0],
+                              EO[nonlin != 0, 1:],
+                              np.abs(EO[nonlin != 0, 0]) + gap[nonlin != 0]))
     if len(_STATIC) >= 16:
         _STATIC.pop(next(iter(_STATIC)))
     _STATIC[id(system)] = (system, st)
@@ -315,10 +320,9 @@ def _frequency_arrays(st: _Static, W: float):
         if pw != 0.0:
             MFW += (pw * W ** (pw - 1.0)) * MFp
     om = st.hs * W
-    top = float(np.max(om)) if m else 0.0
-    w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, top, 1.0)
+    w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, float(om.max()) if m else 0.0, 1.0)
     # the coupling of each oscillator group (the constant, then each cos/sin pair)
-    col = np.sum(MF * MF, axis=0)
+    col = (MF * MF).sum(axis=0)
     cq = np.sqrt(np.concatenate([col[:1], col[1::2] + col[2::2]])) + st.e_norm
     v = np.where(cq > 0.0, cq / w_r, 1.0)
     d = np.empty(2 * n + 1 + 2 * m)
@@ -340,14 +344,19 @@ def _norm_bound(st: _Static, L: np.ndarray, d: np.ndarray) -> float:
     the one with ``|E0_e + s_e b_e| = |E0_e| + b_e``."""
     n = st.n
     n2 = 2 * n
-    bound = math.sqrt(float(np.sum((d[:, None] * L / d[None, :]) ** 2)))
-    nl = st.nonlin != 0
-    if np.any(nl):
-        a2 = np.sum((d[n:n2] * st.ML[nl]) ** 2, axis=1)  # the increments live on the v rows
-        bx2 = np.sum((st.WC[nl] / d[:n]) ** 2, axis=1)
-        bo2 = np.sum((st.EO[nl, 1:] / d[n2 + 1 :]) ** 2, axis=1)
-        b0 = (np.abs(st.EO[nl, 0]) + st.gap[nl]) / d[n2]
-        bound += float(np.sum(np.sqrt(a2 * (bx2 + b0 * b0 + bo2))))
+    S = d[:, None] * L / d[None, :]
+    bound = math.sqrt(float((S * S).sum()))
+    # (few whole-array operations: a frequency continuation calls this at every corrector step)
+    any_nl, ML, WC, EO1, e0b = st.bound_parts
+    if any_nl:
+        dv = d[n:n2] * ML  # the increments live on the v rows
+        a2 = (dv * dv).sum(axis=1)
+        dx = WC / d[:n]
+        bx2 = (dx * dx).sum(axis=1)
+        do = EO1 / d[n2 + 1 :]
+        bo2 = (do * do).sum(axis=1)
+        b0 = e0b / d[n2]
+        bound += float(np.sqrt(a2 * (bx2 + b0 * b0 + bo2)).sum())
     return bound
 
 
@@ -448,7 +457,7 @@ class ExactPropagator:
                  align: int | None = None):
         if not isinstance(system, System):
             raise ConfigError(f"system: must be a geardyn System (got {type(system).__name__})")
-        require(np.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
+        require(math.isfinite(omega) and omega > 0, "omega", "a finite number > 0", omega)
         st = _static(system)
         self.system = system
         self.omega = W = float(omega)
@@ -486,7 +495,8 @@ class ExactPropagator:
         self._table = table
         crow = st.crow
         cdrow = crow @ L  # u' = c L y: the same in every contact state (u is C^1)
-        ctn = np.sqrt(np.sum((crow / d) ** 2, axis=1))  # |c_e / d|_2
+        cd = crow / d
+        ctn = np.sqrt((cd * cd).sum(axis=1))  # |c_e / d|_2
         self._crow, self._cdrow = crow, cdrow
         self._nonlin = st.nonlin
         self._gap = st.gap
@@ -496,7 +506,8 @@ class ExactPropagator:
         n2 = 2 * n
         uo = table @ crow[:, n2:].T
         duo = table @ cdrow[:, n2:].T
-        on2 = float(np.max(np.sum((table * d[n2:]) ** 2, axis=1)))
+        td = table * d[n2:]
+        on2 = float((td * td).sum(axis=1).max())
         self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
                                 table, crow, cdrow, ctn, uo, duo, on2)
         self._sysi = (n, m, nsp, st.nonlin)
@@ -504,7 +515,7 @@ class ExactPropagator:
         self._generators: dict = {}
         self._bounds: dict = {}
         self._excitation = None
-        slots = int(min(options.cache_slots, 3 ** int(np.sum(st.nonlin))))
+        slots = int(min(options.cache_slots, 3 ** int(st.nonlin.sum())))
         # Taylor powers up to the degree the norm bound needs (every state's degree is below)
         pcap = int(K.taylor_degree(self.norm_bound * h)) + 1
         self._cache = (np.full(slots, -1, dtype=np.int64), np.empty((slots, N, N)),
