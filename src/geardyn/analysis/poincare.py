@@ -320,12 +320,10 @@ def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: 
     points (a short contact the grid misses) or the gap: the regime
     (:func:`geardyn.harmonic.solution.classify_impact`) is then the exact one."""
     n = system.n_dof
-    k = k0 + np.arange(knots.shape[1])
-    tau = (k // prop.steps_per_period) * prop.period + (k % prop.steps_per_period) * prop.h
-    E = prop.excitation.offset(tau)
+    U = prop.grid_deflections(knots[:n], k0)
     lo, hi = [], []
     for e, el in enumerate(system.backlash):
-        u = el.coordinate @ knots[:n] - E[e]
+        u = U[e]
         a, b_ = float(u.min()), float(u.max())
         b = el.half_gap
         seen = set(np.unique(states[e]).tolist()) | set(ev_state[ev_element == e].tolist())

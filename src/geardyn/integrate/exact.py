@@ -506,6 +506,7 @@ class ExactPropagator:
         n2 = 2 * n
         uo = table @ crow[:, n2:].T
         duo = table @ cdrow[:, n2:].T
+        self._uo = uo
         td = table * d[n2:]
         on2 = float((td * td).sum(axis=1).max())
         self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
@@ -564,6 +565,14 @@ class ExactPropagator:
         """``u_e`` and ``u_e'`` of every element at ``(z, tau)``."""
         y = self.augment(z, tau)
         return self._crow @ y, self._cdrow @ y
+
+    def grid_deflections(self, x: np.ndarray, k0: int) -> np.ndarray:
+        """``u_e`` (``n_el x K``) at the grid points ``k0, ..., k0 + K - 1`` from the
+        displacements ``x`` there (``n x K``): ``w_e . x - E_e`` with ``E_e`` from the exact
+        oscillator table (no trigonometric evaluation)."""
+        x = np.asarray(x, dtype=float)
+        k = (int(k0) + np.arange(x.shape[1])) % self.steps_per_period
+        return self._crow[:, : self.n] @ x + self._uo[k].T
 
     def classify(self, z: np.ndarray, tau: float = 0.0) -> np.ndarray:
         """Contact states at ``(z, tau)``; on a threshold the sign of ``u'`` (then ``u''``)

@@ -62,13 +62,25 @@ class Executor(Protocol):
     def describe(self) -> str: ...
 
 
+_CONTROLLER: Any = None
+
+
+def _blas_controller() -> Any:
+    """The process's threadpoolctl controller, built once: building one scans every loaded
+    library (about 2 ms here), which a chart would otherwise pay at every chunk."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        import scipy.linalg  # noqa: F401 - SciPy loads its own BLAS lazily: load it first
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER
+
+
 def run_pinned(fn: Callable[[Any], Any], task: Any) -> Any:
     """``fn(task)`` with BLAS and OpenMP limited to one thread (small dense matrices only
     lose from threading; parallelism comes from independent tasks)."""
-    import scipy.linalg  # noqa: F401 - SciPy loads its own BLAS lazily: load it before limiting
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
+    with _blas_controller().limit(limits=1):
         try:
             return fn(task)
         except Exception as exc:
