@@ -125,8 +125,8 @@ def return_distances(points: np.ndarray, max_period: int) -> np.ndarray:
     for n in range(1, max_period + 1):
         if start + n >= P:
             break
-        diff = np.abs(z[start + n:] - z[start:P - n])
-        out[n - 1] = float(np.max(diff))
+        # (array methods: the NumPy wrappers cost more than the arithmetic on these sizes)
+        out[n - 1] = float(abs(z[start + n:] - z[start:P - n]).max())
     return out
 
 
