@@ -431,8 +431,8 @@ def _static_residual(system: g.System, x: np.ndarray) -> float:
 @pytest.mark.parametrize("load", [0.05, 0.4, 3.0])
 def test_static_state_of_many_elements_is_the_equilibrium(load, monkeypatch):
     """With more elements than the enumeration takes (3^n combinations), the active-set
-    iteration: the equilibrium equations hold to round-off, the exact propagator's kernel and
-    the library agree, and on a small chain the iteration gives the enumeration's state."""
+    iteration: the equilibrium equations hold to round-off, the exact propagator's static
+    state is it, and on a small chain the iteration gives the enumeration's state."""
     from geardyn.integrate import _excitation
 
     rng = np.random.default_rng(7)

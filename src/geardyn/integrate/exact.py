@@ -93,7 +93,7 @@ import numpy as np
 
 from geardyn.errors import ConfigError, IntegrationError, require
 from geardyn.integrate import _exact_kernels as K
-from geardyn.integrate._excitation import Excitation
+from geardyn.integrate._excitation import Excitation, static_equilibrium
 from geardyn.model.system import System
 
 __all__ = ["ExactEvents", "ExactOptions", "ExactPropagator", "ExactTrajectory"]
@@ -374,75 +374,6 @@ def _osc_table(nsp: int, hs: np.ndarray) -> np.ndarray:
     return table
 
 
-#: up to this many nonlinear elements the static state tries every contact combination
-#: (3^n small solves); above, an active-set iteration (each combination's solution sets the
-#: next one's states) that a monotone dead-zone system settles in a few solves
-STATIC_ENUMERATE_MAX = 6
-
-
-def _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s):
-    """Solve the static equations of contact states ``s``: ``x``, the largest violation of
-    those states by ``x`` (``inf`` for a singular system) and the deflection scale."""
-    on = s != 0
-    A = MK + ML[on].T @ WC[on]
-    b = MF0 + ML[on].T @ (E0[on] + s[on] * gap[on])
-    try:
-        x = np.linalg.solve(A, b)
-    except np.linalg.LinAlgError:
-        return None, math.inf, 1.0
-    u = WC @ x - E0
-    nl = nonlin != 0
-    viol = np.where(s > 0, gap - u, np.where(s < 0, u + gap, np.abs(u) - gap))
-    viol = float(np.max(viol[nl], initial=0.0))
-    umax = float(np.max(np.abs(u[nl]), initial=1.0))
-    return x, viol, umax
-
-
-def _static_state(MK, MF0, ML, WC, E0, gap, nonlin) -> np.ndarray:
-    """Equilibrium at rest under the mean loads: for a contact state ``s`` (nonlinear elements
-    only) solve ``(K + sum_e |s_e| k0 load_e w_e^T) x = F0 + sum_e |s_e| k0 load_e (E0_e +
-    s_e b_e)`` (all divided by ``M``) and return the first ``x`` consistent with its own
-    states (else the least inconsistent, else zero). Up to :data:`STATIC_ENUMERATE_MAX`
-    nonlinear elements every state in turn (base 3), above that the active-set iteration from
-    all elements in contact on the loaded flank."""
-    n = MK.shape[0]
-    ne = ML.shape[0]
-    nl = int(np.sum(nonlin))
-    best, out = math.inf, np.zeros(n)
-    if nl > STATIC_ENUMERATE_MAX:
-        s = np.ones(ne, dtype=np.int64)
-        for _ in range(8 * nl + 8):
-            x, viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s)
-            if x is None:
-                break
-            if viol <= 1e-12 * umax:
-                return x
-            if viol < best:
-                best, out = viol, x
-            u = WC @ x - E0
-            new = np.where(u > gap, 1, np.where(u < -gap, -1, 0))
-            new = np.where(nonlin == 0, s, new)
-            if np.array_equal(new, s):
-                break
-            s = new
-        return out
-    idx = np.flatnonzero(nonlin)
-    for code in range(3**nl):
-        s = np.ones(ne, dtype=np.int64)
-        rem = code
-        for e in idx:
-            s[e] = rem % 3 - 1
-            rem //= 3
-        x, viol, umax = _static_try(MK, MF0, ML, WC, E0, gap, nonlin, s)
-        if x is None or not math.isfinite(viol):
-            continue
-        if viol <= 1e-12 * umax:
-            return x
-        if viol < best:
-            best, out = viol, x
-    return out
-
-
 class ExactPropagator:
     """Exact flow of ``system`` at base frequency ``W`` (module docstring).
 
@@ -601,15 +532,9 @@ class ExactPropagator:
         return L
 
     def static_state(self) -> np.ndarray:
-        """The equilibrium under the mean forcing and mean offsets at rest, ``z = [x, 0]``:
-        per contact state ``s``, ``K_s x = B_s[:, 0]`` (the constant column of the generator),
-        the first ``s`` whose solution is consistent with itself (as
-        :func:`~geardyn.integrate.static_equilibrium`, which it reproduces;
-        :func:`_static_state`)."""
-        st = self._static
-        x = _static_state(st.MK, self._sysf[2][:, 0], st.ML, st.WC, st.EO[:, 0], st.gap,
-                          st.nonlin)
-        return np.concatenate([x, np.zeros(self.n)])
+        """The equilibrium under the mean forcing and mean offsets at rest, ``z = [x, 0]``
+        (:func:`~geardyn.integrate.static_equilibrium` at this ``W``)."""
+        return np.concatenate([static_equilibrium(self.system, self.omega), np.zeros(self.n)])
 
     def generator_cached(self, s) -> np.ndarray:
         """:meth:`generator`, kept per contact state."""
