@@ -761,6 +761,19 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     saved as it ends and restored by a rerun of the same inputs (which then follows the
     special points that no restored curve holds, in the same order: the same curves)."""
     from geardyn.continuation.journal import Journal
+
+    family = SOLVERS[o.solver](problem, o.param, (o.start, o.stop))
+    journal = Journal(journal_path) if journal_path is not None else None
+    try:
+        _trace_into(problem, o, result, status, family, journal)
+    finally:  # a stopped run leaves every finished line written, and its file closed
+        if journal is not None:
+            journal.close()
+
+
+def _trace_into(problem: Any, o: MapOptions, result: MapResult,
+                status: Callable[[str], None] | None, family: Any, journal: Any) -> None:
+    """The body of :func:`_trace_boundaries` (its journal opened and closed by it)."""
     from geardyn.continuation.twoparameter import (
         boundary_options,
         continue_boundary,
@@ -769,9 +782,7 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
     from geardyn.io.store import fingerprint
     from geardyn.studies.parameters import variant
 
-    family = SOLVERS[o.solver](problem, o.param, (o.start, o.stop))
     lo, hi = sorted((o.start, o.stop))
-    journal = Journal(journal_path) if journal_path is not None else None
     if journal is not None:
         ident = o.identity()
         key = fingerprint({"map-curves": {k: ident[k] for k in CURVE_INPUTS},
@@ -874,7 +885,6 @@ def _trace_boundaries(problem: Any, o: MapOptions, result: MapResult,
             journal.append({"curve": _curve_record(traced, points)})
     if journal is not None:
         journal.append({"done": {"notes": result.notes}})
-        journal.close()
 
 
 def _curve_record(t: TracedCurve, points: list[dict]) -> dict:
