@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from geardyn.cache import lru_get
 from geardyn.continuation.problem import FrequencyProblem
 from geardyn.harmonic.basis import HarmonicBasis, to_complex
 from geardyn.harmonic.solution import PeriodicSolution
@@ -55,11 +56,7 @@ class HBFamily:
     def system(self, p: float) -> System:
         """``build(p)`` (cached)."""
         key = float(p)
-        sysm = self.systems.get(key)
-        if sysm is None:
-            sysm = self.systems[key] = self.build(key)
-            if len(self.systems) > CACHE_SIZE:
-                self.systems.popitem(last=False)
+        sysm = lru_get(self.systems, key, lambda: self.build(key), CACHE_SIZE)
         if self._n_dof is None:
             self._n_dof = sysm.n_dof
         return sysm
@@ -67,15 +64,8 @@ class HBFamily:
     def problem(self, p: float) -> FrequencyProblem:
         """The one-parameter (frequency) problem at ``p`` (cached)."""
         key = float(p)
-        prob = self._cache.get(key)
-        if prob is None:
-            prob = FrequencyProblem(self.system(key), self.basis, self.method, self.aft_samples)
-            self._cache[key] = prob
-            if len(self._cache) > CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(key)
-        return prob
+        return lru_get(self._cache, key, lambda: FrequencyProblem(
+            self.system(key), self.basis, self.method, self.aft_samples), CACHE_SIZE)
 
     @property
     def n_dof(self) -> int:

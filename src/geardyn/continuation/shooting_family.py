@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from geardyn.cache import lru_get
 from geardyn.continuation.family import CACHE_SIZE, directional_jacobian
 from geardyn.errors import IntegrationError
 from geardyn.integrate.exact import ExactOptions, require_time_invariant
@@ -91,14 +92,14 @@ class ShootingFamily:
     def system(self, p: float) -> System:
         """``build(p)`` (cached), checked for time-invariant element stiffness."""
         key = float(p)
-        sysm = self.systems.get(key)
-        if sysm is None:
+
+        def make() -> System:
             sysm = self.build(key)
             sysm = getattr(sysm, "system", sysm)  # a GearSystem carries its System
             require_time_invariant(sysm, self.what, self.other)
-            self.systems[key] = sysm
-            if len(self.systems) > CACHE_SIZE:
-                self.systems.popitem(last=False)
+            return sysm
+
+        sysm = lru_get(self.systems, key, make, CACHE_SIZE)
         if self._n_dof is None:
             self._n_dof = sysm.n_dof
         if self.velocity_scale is None:
@@ -109,17 +110,13 @@ class ShootingFamily:
         """The one-parameter (frequency) shooting problem at ``p`` (cached), in this family's
         unknowns (:func:`geardyn.continuation.twoparameter.trace_isola` traces it)."""
         key = float(p)
-        prob = self._cache.get(key)
-        if prob is None:
-            sysm = self.system(key)
-            prob = ShootingFrequencyProblem(sysm, self.periods, self.options,
+
+        def make() -> ShootingFrequencyProblem:
+            sysm = self.system(key)  # (sets the velocity scale the problem takes)
+            return ShootingFrequencyProblem(sysm, self.periods, self.options,
                                             velocity_scale=self.velocity_scale)
-            self._cache[key] = prob
-            if len(self._cache) > CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(key)
-        return prob
+
+        return lru_get(self._cache, key, make, CACHE_SIZE)
 
     @property
     def n_dof(self) -> int:
@@ -143,20 +140,16 @@ class ShootingFamily:
     def _run(self, A: np.ndarray, W: float, p: float):
         """``(R, dR/dA, dR/dW, trajectory)`` at ``(A, W, p)``, memoised."""
         A = np.asarray(A, dtype=float)
-        key = (float(p), float(W), A.tobytes())
-        hit = self._evals.get(key)
-        if hit is not None:
-            self._evals.move_to_end(key)
-            return hit
-        prob = self.problem(p)
-        try:
-            R, JA, JW = prob.evaluate(A, W)
-        except IntegrationError as exc:  # a corrector trial that blows up: a failed trial
-            raise FloatingPointError(str(exc)) from exc
-        out = self._evals[key] = (R, JA, JW, prob._last[2])
-        if len(self._evals) > EVAL_CACHE:
-            self._evals.popitem(last=False)
-        return out
+
+        def make():
+            prob = self.problem(p)
+            try:
+                R, JA, JW = prob.evaluate(A, W)
+            except IntegrationError as exc:  # a corrector trial that blows up: a failed trial
+                raise FloatingPointError(str(exc)) from exc
+            return R, JA, JW, prob._last[2]
+
+        return lru_get(self._evals, (float(p), float(W), A.tobytes()), make, EVAL_CACHE)
 
     def evaluate(self, A: np.ndarray, W: float, p: float):
         """``(R, dR/dA, dR/dW)`` at ``(A, W)`` of ``build(p)`` (dense, exact)."""

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from geardyn.cache import lru_get
 from geardyn.errors import require
 from geardyn.integrate.exact import ExactOptions, ExactPropagator
 from geardyn.model.system import System
@@ -50,14 +51,7 @@ class _Propagators:
         self.items: OrderedDict = OrderedDict()
 
     def get(self, key, make):
-        p = self.items.get(key)
-        if p is None:
-            p = self.items[key] = make()
-            if len(self.items) > self.size:
-                self.items.popitem(last=False)
-        else:
-            self.items.move_to_end(key)
-        return p
+        return lru_get(self.items, key, make, self.size)
 
 
 def default_velocity_scale(system: System) -> float:
