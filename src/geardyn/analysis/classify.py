@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from geardyn.analysis.poincare import AttractorRecord
 from geardyn.errors import require
@@ -111,22 +112,38 @@ class Motion:
 def motion_scale(samples: np.ndarray) -> float:
     """Peak-to-peak of a sampled signal, guarded against a motionless coordinate."""
     s = np.asarray(samples, dtype=float)
-    ptp = float(np.ptp(s)) if s.size else 0.0
-    floor = 1e-12 * max(1.0, float(np.max(np.abs(s))) if s.size else 1.0)
-    return max(ptp, floor)
+    if not s.size:
+        return 1e-12
+    hi, lo = float(s.max()), float(s.min())  # (array methods: np.ptp's wrapper costs more)
+    return max(hi - lo, 1e-12 * max(1.0, hi, -lo))
 
 
 def return_distances(points: np.ndarray, max_period: int) -> np.ndarray:
     """``d[n-1] = max_k |z_{k+n} - z_k|_inf`` over the second half of the points, n = 1..max."""
-    z = np.asarray(points, dtype=float)
-    P = z.shape[0]
+    z = np.ascontiguousarray(points, dtype=float)
+    return _return_distances(z.reshape(z.shape[0], -1), int(max_period))
+
+
+@njit(cache=True)
+def _return_distances(z: np.ndarray, max_period: int) -> np.ndarray:
+    # one pass per shift (a NumPy slice per shift costs more than its arithmetic here: a
+    # chart classifies tens of thousands of records)
+    P, c = z.shape
     start = P // 2
     out = np.full(max_period, np.inf)
     for n in range(1, max_period + 1):
         if start + n >= P:
             break
-        # (array methods: the NumPy wrappers cost more than the arithmetic on these sizes)
-        out[n - 1] = float(abs(z[start + n:] - z[start:P - n]).max())
+        d = 0.0
+        nan = False
+        for k in range(start, P - n):
+            for j in range(c):
+                v = abs(z[k + n, j] - z[k, j])
+                if v > d:
+                    d = v
+                elif not v == v:
+                    nan = True
+        out[n - 1] = np.nan if nan else d
     return out
 
 

@@ -326,7 +326,11 @@ def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: 
         u = U[e]
         a, b_ = float(u.min()), float(u.max())
         b = el.half_gap
-        seen = set(np.unique(states[e]).tolist()) | set(ev_state[ev_element == e].tolist())
+        # the states -1, 0, 1 visited: on the grid, or entered at a contact change (a count
+        # per state, not a set of the values: np.unique sorts the whole window)
+        visits = (np.bincount(states[e] + 1, minlength=3)
+                  + np.bincount(ev_state[ev_element == e] + 1, minlength=3))
+        seen = {s - 1 for s in range(3) if visits[s]}
         if 1 in seen and b_ <= b:
             b_ = float(np.nextafter(b, np.inf))
         if -1 in seen and a >= -b:

@@ -125,6 +125,10 @@ class ExactOptions:
         require(self.max_abs > 0, "max_abs", "> 0", self.max_abs)
 
 
+#: (frozen: one instance serves every propagator built without options)
+_DEFAULT_OPTIONS = ExactOptions()
+
+
 @dataclass(frozen=True)
 class ExactEvents:
     """Contact changes: instants ``tau``, the ``element`` that switched, its new ``state`` and
@@ -392,7 +396,7 @@ class ExactPropagator:
         st = _static(system)
         self.system = system
         self.omega = W = float(omega)
-        self.options = options = options or ExactOptions()
+        self.options = options = options or _DEFAULT_OPTIONS
         n, m, N, ne = st.n, st.m, st.N, st.ne
         self.n, self.m, self.N, self.n_elements = n, m, N, ne
         self._static = st
@@ -569,7 +573,7 @@ class ExactPropagator:
     def _state(self, z) -> np.ndarray:
         z = np.array(z, dtype=float).reshape(-1)
         n2 = 2 * self.n
-        if z.size != n2 or not math.isfinite(float(np.sum(z))):
+        if z.size != n2 or not math.isfinite(float(z.sum())):
             raise ConfigError(f"y0: must be {n2} finite numbers [x, v] (got {z.tolist()!r})")
         return z
 

@@ -221,8 +221,9 @@ def compute_chunk(task: ChartChunk) -> list[MapCell]:
             state = None
             continue
         x, v = rec.final_state
+        amplitude = 0.5 * (float(rec.q.max()) - float(rec.q.min()))
         out.append(MapCell(i, task.j, task.chain, W, classify(rec, plan.classify), x, v,
-                           rec.steps, rec.wall_time, "", 0.5 * float(np.ptp(rec.q))))
+                           rec.steps, rec.wall_time, "", amplitude))
         state = (x, v) if task.chain != "static" else None
     return out
 
