@@ -300,20 +300,19 @@ def test_fold_map_claim_reads_where_the_jumps_end(tmp_path):
     write(2.5, "e0")
     c = C.fold_map_claim("F", "e0", tmp_path, (0.5, 1.0, 2.0))
     assert c.verdict == C.NOT and "persist" in c.found, c.found
-    # a bounded map (map --max-curves): the traced folds ending says at most qualitatively
-    write(2.5)
-    rec = json.loads((tmp_path / "points.json").read_text())
-    rec["notes"] = ["max_curves 1 reached: 3 special point(s) of the start branches not "
-                    "followed"]
-    (tmp_path / "points.json").write_text(json.dumps(rec))
+    def bounded(top: float, k: int) -> None:  # a map of map --max-curves K
+        write(top)
+        rec = json.loads((tmp_path / "points.json").read_text())
+        rec["notes"] = [f"max_curves {k} reached: 3 special point(s) of the start branches "
+                        "not followed"]
+        (tmp_path / "points.json").write_text(json.dumps(rec))
+
+    # a bounded map: the traced folds ending says at most qualitatively
+    bounded(2.5, 1)
     c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
     assert c.verdict == C.QUALITATIVE and "may persist" in c.found, c.found
     # ... and a traced fold crossing every line to the map's end: not, with the curve named
-    write(5.0)
-    rec = json.loads((tmp_path / "points.json").read_text())
-    rec["notes"] = ["max_curves 2 reached: 3 special point(s) of the start branches not "
-                    "followed"]
-    (tmp_path / "points.json").write_text(json.dumps(rec))
+    bounded(5.0, 2)
     c = C.fold_map_claim("F", "c0", tmp_path, (0.5, 1.0, 2.0))
     assert c.verdict == C.NOT and "fold-1 crosses every line from c0 = 0.5 to 5" in c.found
 

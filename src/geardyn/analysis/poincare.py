@@ -326,18 +326,17 @@ def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: 
         u = U[e]
         a, b_ = float(u.min()), float(u.max())
         b = el.half_gap
-        # the states -1, 0, 1 visited: on the grid, or entered at a contact change (a count
-        # per state, not a set of the values: np.unique sorts the whole window)
-        visits = (np.bincount(states[e] + 1, minlength=3)
-                  + np.bincount(ev_state[ev_element == e] + 1, minlength=3))
-        seen = {s - 1 for s in range(3) if visits[s]}
-        if 1 in seen and b_ <= b:
+        # visits of the states -1, 0, 1: on the grid, or entered at a contact change (counts,
+        # not np.unique, which sorts the whole window)
+        left, gap, right = (np.bincount(states[e] + 1, minlength=3)
+                            + np.bincount(ev_state[ev_element == e] + 1, minlength=3))
+        if right and b_ <= b:
             b_ = float(np.nextafter(b, np.inf))
-        if -1 in seen and a >= -b:
+        if left and a >= -b:
             a = float(np.nextafter(-b, -np.inf))
-        if 0 in seen and a > b:
+        if gap and a > b:
             a = b
-        if 0 in seen and b_ < -b:
+        if gap and b_ < -b:
             b_ = -b
         lo.append(a)
         hi.append(b_)
