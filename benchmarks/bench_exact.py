@@ -32,6 +32,12 @@ f0 = 1, the base frequency is the rotation and the mesh its 20th harmonic; ``ome
    :class:`~geardyn.analysis.poincare.RecordSettings` (300 transient + 100 recorded base
    periods, Lyapunov tangent on), from the static state; base periods per second and their
    ratio. ``--recording``: this section only (no reference orbit needed).
+6. **Per continuation point** (what a shooting curve pays besides its runs): a propagator's
+   set-up (a frequency continuation builds one at every corrector step) and the mean and RMS
+   of ``q`` that every row of a curve's table carries: exact from the knots' Taylor
+   polynomials (:meth:`~geardyn.shooting.PeriodicOrbit.coordinate_moments`) against the
+   periodic trapezoidal rule on 4096 exact samples (how they were computed before; error
+   ~n^-4), on the same orbit, with the difference of the two.
 
 Times are wall clock after a warm-up (compiled kernels loaded or compiled), BLAS pinned to one
 thread, median of ``--repeats``; the load average is printed with every table (other
@@ -287,6 +293,53 @@ def recording_section(gs, repeats: int, out: dict) -> None:
     print(f"| ratio exact / Newmark | | {rate['exact'] / rate['newmark']:.2f} | |")
 
 
+def per_point_section(gs, repeats: int, out: dict) -> None:
+    system = gs.system
+    W = gs.base_frequency(0.3)
+    ExactPropagator(system, W)  # the system's static part, once
+    n = 2000
+    Ws = W * (1.0 + 1e-9 * np.arange(repeats * n))
+    it = iter(Ws)
+
+    def setups():
+        for _ in range(n):
+            ExactPropagator(system, float(next(it)))
+
+    t_setup, _, _ = timed(setups, repeats)
+    orb = shoot(system, W)
+    row, _ = orb._rows(0, "q")
+    orb.extremes(0)  # the knots and their states, as a curve's row has them
+
+    def exact():
+        for _ in range(20):
+            orb._memo.pop(("moments", 0), None)
+            m = orb.coordinate_moments(0)
+        return m
+
+    def sampled():
+        for _ in range(20):
+            tau = np.arange(4096) * (orb.period / 4096)
+            q = row[: system.n_dof] @ orb.sample(tau)[: system.n_dof]
+            m = (float(q.mean()), float(np.sqrt(np.mean((q - q.mean()) ** 2))))
+        return m
+
+    t_ex, _, m_ex = timed(exact, repeats)
+    t_sa, _, m_sa = timed(sampled, repeats)
+    out.update(setup_us=t_setup / n * 1e6, moments_exact_us=t_ex / 20 * 1e6,
+               moments_sampled_us=t_sa / 20 * 1e6)
+    print(f"\n### 6. Per continuation point, load {load_average():.2f}\n")
+    print("| piece | time | note |")
+    print("|---|---|---|")
+    print(f"| propagator set-up (one per corrector step) | {t_setup / n * 1e6:.1f} us | "
+          f"{ExactPropagator(system, W).steps_per_period} grid steps per period |")
+    print(f"| mean and RMS of q, exact (knot polynomials) | {t_ex / 20 * 1e6:.0f} us | "
+          f"{orb.knots.tau.size} knots, Taylor degree {orb.propagator.taylor_degree} |")
+    print(f"| mean and RMS of q, 4096 exact samples (before) | {t_sa / 20 * 1e6:.0f} us | "
+          f"differences {abs(m_ex[0] - m_sa[0]):.1e} (mean), {abs(m_ex[1] - m_sa[1]):.1e} "
+          f"(RMS) |")
+    print(f"| ratio samples / exact | {t_sa / t_ex:.1f} | |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -309,6 +362,7 @@ def main(argv=None) -> int:
         per_period_section(gs, steady, repeats, out)
         throughput_section(gs, steady, repeats, out)
         recording_section(gs, repeats, out)
+        per_point_section(gs, repeats, out)
     out["load_end"] = load_average()
     print(f"\nload average at the end: {out['load_end']:.2f}")
     if args.json:

@@ -151,6 +151,27 @@ def test_extremes_are_exact(orbits):
             assert hi - f.max() < 1e-6 and f.min() - lo < 1e-6
 
 
+def test_mean_and_rms_are_exact(orbits):
+    """Mean and RMS of q from the knots' Taylor polynomials, against the periodic trapezoidal
+    rule on 2^18 exact samples (its error ~ n^-4, below 1e-13 here) and against harmonic
+    balance at 160 harmonics (its own accuracy), on each orbit and on a gear pair with torque
+    fluctuation (the mesh at the rotation's 20th harmonic, 80 switches a period)."""
+    cases = [(o, hb_orbit(name, 160)) for name, o in orbits.items()]
+    gs = g.preset("paper").replace(f0=1.0).to_system()
+    cases.append((shoot(gs.system, gs.base_frequency(0.25)), None))
+    for orbit, hb in cases:
+        mean, rms = orbit.coordinate_moments(0)
+        n = 1 << 18
+        q = orbit.q(np.arange(n) * (orbit.period / n))
+        scale = max(1.0, float(np.max(np.abs(q))))
+        assert abs(mean - q.mean()) < 1e-13 * scale
+        assert abs(rms - np.sqrt(np.mean((q - q.mean()) ** 2))) < 1e-13 * scale
+        if hb is not None:
+            c = hb.element_coordinate_coefficients(0)
+            assert mean == pytest.approx(c[0], abs=1e-6)
+            assert rms == pytest.approx(np.sqrt(0.5 * np.sum(c[1:] ** 2)), abs=1e-6)
+
+
 def test_impact_regime_matches_harmonic_balance(orbits):
     for name, orbit in orbits.items():
         hb = hb_orbit(name, 160)

@@ -22,7 +22,11 @@ Run every computation behind the seed's results and write to --out DIR:
                                 branch overlaid (geardyn bifurcation --hb): the jumps
   fig5a_c0/, fig6a_e0/, fig7a_f0/  Poincare bifurcation diagrams (geardyn bifurcation)
   fig5b_c0/, fig6b_e0/          three amplitude-frequency curves each (frc --family)
-  fig7b_f0/                     three curves by up/down Newmark sweeps (sweep.csv/png)
+  fig7b_f0/                     three curves by shooting continuation of the exact orbits
+                                (frc --solver shooting): folds and unstable branches
+  fig7b_sweep/                  the same three by up/down Newmark sweeps (sweep.csv/png)
+  fig5a_map_c0/ ... fig7b_map_f0/  the regime charts and fold curves behind Figs. 5-7
+                                over (omega, parameter) (geardyn map)
   report.md, report.html        the choices made where the seed is silent, a claim-by-claim
                                 table with verdicts decided by stated rules, the timing,
                                 every figure (report.html embeds them: no network needed)

@@ -99,6 +99,88 @@ def build_generator(s, sysf, sysi, L):
 
 
 @njit(cache=True)
+def frequency_setup(W, pws, MFps, hs, w_r0, c_norm, e_norm, n, MF, MFW, d, om):
+    """The frequency-dependent arrays of a propagator, into ``MF``, ``MFW``, ``d``, ``om``
+    (:func:`geardyn.integrate.exact._frequency_arrays` says what they are). Compiled: a
+    frequency continuation builds a propagator at every corrector step, and these few
+    small-array operations cost ~40 us in NumPy."""
+    m = hs.size
+    nc = MF.shape[1]
+    for i in range(n):
+        for c in range(nc):
+            MF[i, c] = 0.0
+            MFW[i, c] = 0.0
+    for t in range(pws.size):
+        pw = pws[t]
+        f = W**pw
+        fw = pw * W ** (pw - 1.0) if pw != 0.0 else 0.0
+        for i in range(n):
+            for c in range(nc):
+                MF[i, c] += f * MFps[t, i, c]
+                if pw != 0.0:
+                    MFW[i, c] += fw * MFps[t, i, c]
+    om_max = 0.0
+    for j in range(m):
+        om[j] = hs[j] * W
+        om_max = max(om_max, om[j])
+    w_r = w_r0 if w_r0 > 0.0 else max(c_norm, om_max, 1.0)
+    for i in range(n):
+        d[i] = w_r
+        d[n + i] = 1.0
+    for g in range(1 + m):  # the constant, then each cos/sin pair
+        acc = 0.0
+        for i in range(n):
+            if g == 0:
+                acc += MF[i, 0] * MF[i, 0]
+            else:
+                acc += MF[i, 2 * g - 1] * MF[i, 2 * g - 1] + MF[i, 2 * g] * MF[i, 2 * g]
+        cq = math.sqrt(acc) + e_norm[g]
+        v = cq / w_r if cq > 0.0 else 1.0
+        if g == 0:
+            d[2 * n] = v
+        else:
+            d[2 * n + 2 * g - 1] = v
+            d[2 * n + 2 * g] = v
+
+
+@njit(cache=True)
+def norm_bound(L, d, n, ML, WC, EO1, e0b):
+    """A bound on ``|D L_s D^-1|_F`` over every contact state: the base state (every nonlinear
+    element in the gap; its generator ``L``) plus, per element, the larger norm of its
+    increment to either flank (triangle inequality). The increment of element ``e`` to state
+    ``s_e`` is ``-k0 M^-1 load_e w_e^T`` on the ``x`` columns and ``k0 M^-1 load_e (E_e + s_e
+    b_e)`` on the oscillator columns (:func:`build_generator`): an outer
+    product, whose Frobenius norm is the product of its factors' norms; the larger flank is
+    the one with ``|E0_e + s_e b_e| = |E0_e| + b_e``.
+
+    ``ML``, ``WC``, ``EO1`` (the oscillator columns of ``EO``) and ``e0b = |E0_e| + b_e``:
+    the rows of the nonlinear elements."""
+    N = L.shape[0]
+    acc = 0.0
+    for i in range(N):
+        for j in range(N):
+            v = d[i] * L[i, j] / d[j]
+            acc += v * v
+    bound = math.sqrt(acc)
+    n2 = 2 * n
+    for e in range(ML.shape[0]):
+        a2 = 0.0
+        bx2 = 0.0
+        for j in range(n):
+            dv = d[n + j] * ML[e, j]
+            a2 += dv * dv
+            dx = WC[e, j] / d[j]
+            bx2 += dx * dx
+        bo2 = 0.0
+        for j in range(EO1.shape[1]):
+            do = EO1[e, j] / d[n2 + 1 + j]
+            bo2 += do * do
+        b0 = e0b[e] / d[n2]
+        bound += math.sqrt(a2 * (bx2 + b0 * b0 + bo2))
+    return bound
+
+
+@njit(cache=True)
 def scaled_norm(L, d):
     """Frobenius norm of ``D L D^-1`` (an upper bound of its 2-norm)."""
     N = L.shape[0]
@@ -715,6 +797,69 @@ def knot_extremes(tau, y, s, row, drow, Ls, codes, d, b4, P):
             lo = min(lo, vlo)
             hi = max(hi, vhi)
     return lo, hi
+
+
+@njit(cache=True)
+def knot_moments(tau, y, row, Ls, codes, P):
+    """Mean and RMS about the mean of ``f = row . y`` over the knots' span, exact to round-off:
+    on a knot interval of length ``r`` in contact state code ``c`` (``codes[k]``, generator
+    ``Ls[c]``), ``f(tau_k + r u) = sum_j b_j u^j`` with ``b_j = row (L r)^j y_k / j!``, ``j <=
+    P`` (the Taylor degree exact for ``r <= h``); ``int f = r sum_j b_j / (j + 1)``, and the
+    square's coefficients beyond degree ``P`` are below the truncation of the series itself."""
+    K = tau.size
+    N = y.shape[0]
+    nc = Ls.shape[0]
+    R = np.empty((nc, P + 1, N))  # row L^j / j! per state
+    for c in range(nc):
+        for i in range(N):
+            R[c, 0, i] = row[i]
+        for j in range(1, P + 1):
+            for i in range(N):
+                acc = 0.0
+                for m in range(N):
+                    acc += R[c, j - 1, m] * Ls[c, m, i]
+                R[c, j, i] = acc / j
+    B = np.empty((max(K - 1, 0), P + 1))
+    inv = np.empty(2 * P + 2)  # 1 / (m + 1): no division in the loops
+    for m in range(2 * P + 2):
+        inv[m] = 1.0 / (m + 1)
+    span = tau[K - 1] - tau[0]
+    s1 = 0.0
+    yk = np.empty(N)
+    for k in range(K - 1):
+        r = tau[k + 1] - tau[k]
+        c = codes[k]
+        for i in range(N):
+            yk[i] = y[i, k]
+        rp = 1.0
+        acc_int = 0.0
+        for j in range(P + 1):
+            a = 0.0
+            for i in range(N):
+                a += R[c, j, i] * yk[i]
+            B[k, j] = a * rp
+            acc_int += B[k, j] * inv[j]
+            rp *= r
+        s1 += r * acc_int
+    if K < 2 or span <= 0.0:
+        return _dot(row, y[:, 0]), 0.0
+    mean = s1 / span
+    s2 = 0.0
+    for k in range(K - 1):
+        r = tau[k + 1] - tau[k]
+        B[k, 0] -= mean
+        acc = 0.0
+        for i in range(P + 1):
+            bi = B[k, i]
+            # b_i^2 u^(2i) and 2 b_i b_j u^(i+j), i < j, up to degree P
+            if 2 * i <= P:
+                acc += bi * bi * inv[2 * i]
+            cross = 0.0
+            for j in range(i + 1, P + 1 - i):
+                cross += B[k, j] * inv[i + j]
+            acc += 2.0 * bi * cross
+        s2 += r * acc
+    return mean, math.sqrt(max(s2 / span, 0.0))
 
 
 @njit(cache=True, fastmath=FMA)

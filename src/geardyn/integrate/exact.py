@@ -217,8 +217,12 @@ class _Static:
     hints: dict = field(default_factory=dict)
     #: oscillator tables by steps per period (a continuation's grids repeat)
     tables: dict = field(default_factory=dict)
-    #: the frequency-independent factors of :func:`_norm_bound` (the nonlinear elements')
+    #: the frequency-independent factors of :func:`._exact_kernels.norm_bound` (the
+    #: nonlinear elements')
     bound_parts: tuple = ()
+    #: ``mf_terms`` as arrays for the compiled set-up: the powers, the matrices stacked
+    mf_pws: np.ndarray = None
+    mf_stack: np.ndarray = None
 
 
 _STATIC: dict[int, tuple[System, _Static]] = {}
@@ -302,7 +306,10 @@ def _static(system: System) -> _Static:
                  e_norm=e_norm,
                  bound_parts=(bool((nonlin != 0).any()), ML[nonlin != 0], WC[nonlin != 0],
                               EO[nonlin != 0, 1:],
-                              np.abs(EO[nonlin != 0, 0]) + gap[nonlin != 0]))
+                              np.abs(EO[nonlin != 0, 0]) + gap[nonlin != 0]),
+                 mf_pws=np.array([pw for pw, _ in mf_terms], dtype=float),
+                 mf_stack=(np.ascontiguousarray(np.stack([F for _, F in mf_terms]))
+                           if mf_terms else np.zeros((0, n, 1 + 2 * m))))
     if len(_STATIC) >= 16:
         _STATIC.pop(next(iter(_STATIC)))
     _STATIC[id(system)] = (system, st)
@@ -314,54 +321,18 @@ def _frequency_arrays(st: _Static, W: float):
     """The frequency-dependent arrays of a propagator: ``MF = M^-1 [F0, Fc_1, Fs_1, ...]``
     with ``W**omega_power``, its ``W``-derivative ``MFW``, the scaling ``d`` (x by the highest
     stiffness rate ``w_r``, each oscillator pair by its largest coupling into the
-    accelerations over ``w_r``) and the rates ``om = h_j W``. (A few whole-array operations:
-    a frequency continuation builds a propagator at every corrector step.)"""
+    accelerations over ``w_r``) and the rates ``om = h_j W``, by
+    :func:`._exact_kernels.frequency_setup` (compiled: a frequency continuation builds a
+    propagator at every corrector step, and in NumPy these small-array operations cost
+    more than the rest of the set-up)."""
     n, m = st.n, st.m
-    MF = np.zeros((n, 1 + 2 * m))
-    MFW = np.zeros((n, 1 + 2 * m))
-    for pw, MFp in st.mf_terms:
-        MF += W**pw * MFp
-        if pw != 0.0:
-            MFW += (pw * W ** (pw - 1.0)) * MFp
-    om = st.hs * W
-    w_r = st.w_r if st.w_r > 0.0 else max(st.c_norm, float(om.max()) if m else 0.0, 1.0)
-    # the coupling of each oscillator group (the constant, then each cos/sin pair)
-    col = (MF * MF).sum(axis=0)
-    cq = np.sqrt(np.concatenate([col[:1], col[1::2] + col[2::2]])) + st.e_norm
-    v = np.where(cq > 0.0, cq / w_r, 1.0)
+    MF = np.empty((n, 1 + 2 * m))
+    MFW = np.empty((n, 1 + 2 * m))
     d = np.empty(2 * n + 1 + 2 * m)
-    d[:n] = w_r
-    d[n : 2 * n] = 1.0
-    d[2 * n] = v[0]
-    d[2 * n + 1 :: 2] = v[1:]
-    d[2 * n + 2 :: 2] = v[1:]
+    om = np.empty(m)
+    K.frequency_setup(float(W), st.mf_pws, st.mf_stack, st.hs, float(st.w_r),
+                      float(st.c_norm), st.e_norm, n, MF, MFW, d, om)
     return MF, MFW, d, om
-
-
-def _norm_bound(st: _Static, L: np.ndarray, d: np.ndarray) -> float:
-    """A bound on ``|D L_s D^-1|_F`` over every contact state: the base state (every nonlinear
-    element in the gap; its generator ``L``) plus, per element, the larger norm of its
-    increment to either flank (triangle inequality). The increment of element ``e`` to state
-    ``s_e`` is ``-k0 M^-1 load_e w_e^T`` on the ``x`` columns and ``k0 M^-1 load_e (E_e + s_e
-    b_e)`` on the oscillator columns (:func:`._exact_kernels.build_generator`): an outer
-    product, whose Frobenius norm is the product of its factors' norms; the larger flank is
-    the one with ``|E0_e + s_e b_e| = |E0_e| + b_e``."""
-    n = st.n
-    n2 = 2 * n
-    S = d[:, None] * L / d[None, :]
-    bound = math.sqrt(float((S * S).sum()))
-    # (few whole-array operations: a frequency continuation calls this at every corrector step)
-    any_nl, ML, WC, EO1, e0b = st.bound_parts
-    if any_nl:
-        dv = d[n:n2] * ML  # the increments live on the v rows
-        a2 = (dv * dv).sum(axis=1)
-        dx = WC / d[:n]
-        bx2 = (dx * dx).sum(axis=1)
-        do = EO1 / d[n2 + 1 :]
-        bo2 = (do * do).sum(axis=1)
-        b0 = e0b / d[n2]
-        bound += float(np.sqrt(a2 * (bx2 + b0 * b0 + bo2)).sum())
-    return bound
 
 
 def _osc_table(nsp: int, hs: np.ndarray) -> np.ndarray:
@@ -411,7 +382,8 @@ class ExactPropagator:
                            np.zeros((1, ne)), np.zeros((1, ne)), 0.0)
         sysi0 = (n, m, 1, st.nonlin)
         K.build_generator(st.base, sysf0, sysi0, L)
-        self.norm_bound = _norm_bound(st, L, d)
+        _, ML, WC, EO1, e0b = st.bound_parts
+        self.norm_bound = float(K.norm_bound(L, d, n, ML, WC, EO1, e0b))
         n_min = max(1, int(math.ceil(T * self.norm_bound / options.step_norm)))
         if align is not None:
             require(isinstance(align, int | np.integer) and align >= 1, "steps_per_period",
@@ -442,8 +414,10 @@ class ExactPropagator:
         uo = table @ crow[:, n2:].T
         duo = table @ cdrow[:, n2:].T
         self._uo = uo
-        td = table * d[n2:]
-        on2 = float((td * td).sum(axis=1).max())
+        # max_k |table~[k]|^2: each cos/sin pair has modulus 1 (to rounding, hence the
+        # factor), so it is d_1^2 + sum_j d_cj^2 with no pass over the table
+        do = d[n2:]
+        on2 = float(do[0] * do[0] + (do[1::2] * do[1::2]).sum()) * (1.0 + 16.0 * K._EPS)
         self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
                                 table, crow, cdrow, ctn, uo, duo, on2)
         self._sysi = (n, m, nsp, st.nonlin)

@@ -24,10 +24,12 @@ def _stage_done(sub: Path, argv: list[str]) -> bool:
     return m.get("status") == "complete" and m.get("arguments") == argv
 
 
-def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) -> dict[str, Any]:
+def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool,
+              executor: Any = None) -> dict[str, Any]:
     """Run one stage (a study call, its summary lines captured into ``DIR/logs/KEY.log``);
     never raises for a failed stage: the failure is recorded (exit status 2 for bad input,
-    3 for a numerical failure, like the equivalent command)."""
+    3 for a numerical failure, like the equivalent command). ``executor``: the worker pool of
+    the parallel stages (default: each makes its own for ``settings.jobs``)."""
     from geardyn.errors import ConfigError, GeardynError, Interrupted, NumericalError
     from geardyn.io.store import write_text
 
@@ -43,7 +45,7 @@ def run_stage(stage: Stage, root: Path, settings: PaperSettings, force: bool) ->
     fn = STAGE_RUNNERS[stage.kind]
     try:
         with contextlib.redirect_stdout(buf):
-            fn(stage, sub, settings, argv, force)
+            fn(stage, sub, settings, argv, force, executor=executor)
         code, err = 0, ""
     except Interrupted:
         raise
@@ -88,7 +90,7 @@ def _finish(out: Any, result: Any, **fields: Any) -> None:
 
 
 def compare_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-                  force: bool) -> None:
+                  force: bool, executor: Any = None) -> None:
     """Seed Fig. 3: :func:`geardyn.studies.crosscheck` into ``sub``."""
     from geardyn.integrate import default_steps_per_period
     from geardyn.studies.crosscheck import comparison
@@ -107,7 +109,7 @@ def compare_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[s
 
 
 def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-              force: bool) -> None:
+              force: bool, executor: Any = None) -> None:
     """Figs. 4-6(b): :func:`geardyn.studies.curves` into ``sub`` (journaled: an interrupted
     stage resumes)."""
     from geardyn.studies.curves import JOURNAL, FRCOptions, frc, study_identity
@@ -137,7 +139,7 @@ def frc_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
 
 
 def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-                      force: bool) -> None:
+                      force: bool, executor: Any = None) -> None:
     """Figs. 4 (cross-check) and 5-7(a): :func:`geardyn.studies.diagram.run_sweep` into
     ``sub`` (every chunk saved as it finishes: an interrupted stage resumes)."""
     import numpy as np
@@ -158,7 +160,7 @@ def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: li
     out = _output(sub, "bifurcation", argv, {"sweep": plan.identity(),
                                              "preset": problem.preset,
                                              "problem": problem.document}, force)
-    ex = make_executor(jobs=c.get("jobs"))
+    ex = executor or make_executor(jobs=c.get("jobs"))
     try:
         with out.guard():
             result = run_sweep(plan, executor=ex, store=ChunkStore(out.path, out.fingerprint),
@@ -170,7 +172,8 @@ def bifurcation_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: li
             result.write(out, attrs={"command_line": command_line_of(argv)})
             _finish(out, result, points=len(result.points), counts=result.counts())
     finally:
-        ex.close()
+        if ex is not executor:
+            ex.close()
     print("\n".join(result.report()))
 
 
@@ -189,7 +192,7 @@ def map_options(c: dict[str, Any]) -> Any:
 
 
 def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-              force: bool) -> None:
+              force: bool, executor: Any = None) -> None:
     """The maps behind Figs. 5-7: :func:`geardyn.studies.maps.map` into ``sub`` (the chart's
     chunks saved as they finish: an interrupted stage resumes)."""
     from geardyn.studies.maps import CURVES_JOURNAL, check_options, resolve_options
@@ -203,7 +206,7 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
     check_options(problem, o)
     out = _output(sub, "map", argv, {"map": o.identity(), "preset": problem.preset,
                                      "problem": problem.document}, force)
-    ex = make_executor(jobs=c.get("jobs"))
+    ex = executor or make_executor(jobs=c.get("jobs"))
     try:
         with out.guard():
             result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
@@ -226,7 +229,8 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
                             "per_curve_s": {t.id: t.seconds for t in result.curves}})
         out.file(CURVES_JOURNAL).unlink(missing_ok=True)
     finally:
-        ex.close()
+        if ex is not executor:
+            ex.close()
     print("\n".join(result.summary()))
 
 
@@ -237,7 +241,7 @@ def command_line_of(argv: list[str]) -> str:
 
 
 def timing_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-                 force: bool) -> None:
+                 force: bool, executor: Any = None) -> None:
     """The seed's timing claim: IHBM vs Newmark to the steady state at equal accuracy, on the
     Fig. 3 case (preset paper) and on Table 1 as printed."""
     from geardyn import __version__
@@ -284,6 +288,32 @@ def timing_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[st
         out.complete(ratios=[r["timing"]["ratio_newmark_over_hb"] for r in records])
 
 
+#: the stage kinds that run on worker processes
+PARALLEL = ("bifurcation", "map", "sweep")
+
+
+class _SharedPool:
+    """One worker pool for every parallel stage: a pool's start (its workers' imports and
+    numba's start-up) costs about a second, and eleven stages would pay it eleven times."""
+
+    def __init__(self, jobs: int | None) -> None:
+        self.jobs = jobs
+        self.executor: Any = None
+
+    def get(self) -> Any:
+        if self.executor is None:
+            from geardyn.sweeps.executor import make_executor
+
+            self.executor = make_executor(jobs=self.jobs)
+        return self.executor
+
+    def drop(self) -> None:
+        if self.executor is not None:
+            with contextlib.suppress(Exception):
+                self.executor.close()
+            self.executor = None
+
+
 def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
               echo: Callable[[str], None] = print,
               command_line: str = "geardyn paper") -> dict[str, Any]:
@@ -300,14 +330,21 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     state: dict[str, Any] = {"settings": settings.identity(), "stages": {},
                              "command_line": command_line}
     t_all = time.perf_counter()
-    for i, stage in enumerate(plan, 1):
-        echo(f"[{i}/{len(plan)}] {stage.figure}: {stage.key} ...")
-        with kernels.using("numba"):
-            rec = run_stage(stage, root, settings, force)
-        state["stages"][stage.key] = rec
-        write_json(state_path, state)  # progress survives an interruption
-        tail = f" ({rec['error']})" if rec.get("error") else ""
-        echo(f"      {rec['status']} in {rec['seconds']:.1f} s{tail}")
+    pool = _SharedPool(settings.jobs)
+    try:
+        for i, stage in enumerate(plan, 1):
+            echo(f"[{i}/{len(plan)}] {stage.figure}: {stage.key} ...")
+            with kernels.using("numba"):
+                rec = run_stage(stage, root, settings, force,
+                                executor=pool.get() if stage.kind in PARALLEL else None)
+            if rec["exit"] != 0:
+                pool.drop()  # a failure may have broken it: the next stage starts a new one
+            state["stages"][stage.key] = rec
+            write_json(state_path, state)  # progress survives an interruption
+            tail = f" ({rec['error']})" if rec.get("error") else ""
+            echo(f"      {rec['status']} in {rec['seconds']:.1f} s{tail}")
+    finally:
+        pool.drop()
     state["seconds"] = time.perf_counter() - t_all
     write_json(state_path, state)
     echo("writing the report ...")
@@ -341,7 +378,7 @@ def _sweep_task(task: tuple[float, str, tuple[float, ...], int, int]) -> dict[st
 
 
 def sweep_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
-                force: bool) -> None:
+                force: bool, executor: Any = None) -> None:
     """Fig. 7(b) by up- and down-sweeps of time integration (state carried over), one pair per
     f0: with torque fluctuation the HB base is the rotation (>= 100 harmonics) and the
     continuation crawls through the superharmonic wiggles (thousands of points at ~50 ms),
@@ -365,12 +402,13 @@ def sweep_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str
     with out.guard():
         tasks = [(f0, d, omegas, periods, measure) for f0 in FAMILIES["f0"]
                  for d in ("up", "down")]
-        ex = make_executor(jobs=settings.jobs)
+        ex = executor or make_executor(jobs=settings.jobs)
         try:
             futures = [ex.submit(_sweep_task, t) for t in tasks]
             results = [ex.result(f) for f in futures]
         finally:
-            ex.close()
+            if ex is not executor:
+                ex.close()
         cols: dict[str, list] = {k: [] for k in ("f0", "direction", "omega", "amplitude",
                                                  "q_max", "q_min", "impact")}
         for r in results:

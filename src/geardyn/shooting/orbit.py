@@ -201,13 +201,20 @@ class PeriodicOrbit(Outcome):
         drow[self.system.n_dof: 2 * self.system.n_dof] = self.system.backlash[index].coordinate
         return row, drow
 
+    def _knot_states(self) -> tuple[np.ndarray, np.ndarray]:
+        out = self._memo.get("knot_states")
+        if out is None:
+            out = self._memo["knot_states"] = knot_states(self.propagator, self.knots)
+        return out
+
     def extremes(self, index: int = 0, which: str = "q") -> tuple[float, float]:
         """Exact min and max over the orbit of ``q`` or ``u`` of element ``index``."""
         key = ("extremes", index, which)
         out = self._memo.get(key)
         if out is None:
             row, drow = self._rows(index, which)
-            out = self._memo[key] = exact_extremes(self.propagator, self.knots, row, drow)
+            out = self._memo[key] = exact_extremes(self.propagator, self.knots, row, drow,
+                                                   self._knot_states())
         return out
 
     def amplitude(self, index: int = 0) -> float:
@@ -239,18 +246,16 @@ class PeriodicOrbit(Outcome):
         info = self._memo[key] = ImpactInfo(regime, flank, lo, hi, frac, switches)
         return info
 
-    def coordinate_moments(self, index: int = 0, n_samples: int = 4096) -> tuple[float, float]:
+    def coordinate_moments(self, index: int = 0) -> tuple[float, float]:
         """Mean and RMS of the fluctuating part of ``q`` of element ``index`` over the orbit,
-        from ``n_samples`` exact uniform samples (the periodic trapezoidal rule: ``q`` is
-        ``C^2``, so the error falls like ``n_samples^-4``)."""
-        key = ("moments", index, n_samples)
+        exact: the integrals of ``q`` and ``(q - mean)^2`` over every knot interval are those of
+        its Taylor polynomial (:func:`geardyn.shooting.orbit.knot_moments`)."""
+        key = ("moments", index)
         hit = self._memo.get(key)
         if hit is None:
-            tau = np.arange(n_samples) * (self.period / n_samples)
-            z = self.sample(tau)
-            q = self.system.backlash[index].coordinate @ z[: self.system.n_dof]
-            mean = float(np.mean(q))
-            hit = self._memo[key] = (mean, float(np.sqrt(np.mean((q - mean) ** 2))))
+            row, _ = self._rows(index, "q")
+            hit = self._memo[key] = knot_moments(self.propagator, self.knots, row,
+                                                 self._knot_states())
         return hit
 
     def fourier(self, n_harmonics: int, n_samples: int | None = None) -> np.ndarray:
@@ -315,8 +320,39 @@ class PeriodicOrbit(Outcome):
         }
 
 
-def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: np.ndarray
-                   ) -> tuple[float, float]:
+def knot_states(prop: ExactPropagator, knots: Knots) -> tuple[np.ndarray, np.ndarray]:
+    """``(Ls, codes)``: the generator ``Ls[c]`` of every contact state the knot intervals visit
+    and the index ``codes[k]`` into it of interval ``k``."""
+    s = knots.s
+    ne = s.shape[0]
+    n_int = max(knots.tau.size - 1, 0)
+    codes = ((s[:, :-1] + 1).T @ (3 ** np.arange(ne))).astype(np.int64) if ne else \
+        np.zeros(n_int, dtype=np.int64)
+    uniq, first, inv = np.unique(codes, return_index=True, return_inverse=True)
+    Ls = np.empty((max(uniq.size, 1), prop.N, prop.N))
+    for c, k in enumerate(first):
+        Ls[c] = prop.generator_cached(s[:, int(k)])
+    return Ls, inv.astype(np.int64).reshape(-1)
+
+
+def knot_moments(prop: ExactPropagator, knots: Knots, row: np.ndarray,
+                 states: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
+    """Mean and RMS about the mean of ``f = row . y`` over the knots' span, exact to round-off.
+
+    On a knot interval the flow is ``exp(L_s r)`` applied to the knot's state, whose Taylor
+    polynomial of degree ``prop.taylor_degree`` is exact for every ``r <= h``: its integrals,
+    and those of its square, are sums over its coefficients
+    (:func:`geardyn.integrate._exact_kernels.knot_moments`). (Uniform samples cost a Taylor
+    evaluation each and converge only like ``n^-4``: ``f`` is ``C^2``, its third derivative
+    jumps at the switches.) ``states``: :func:`knot_states` of the knots, if known."""
+    Ls, codes = states if states is not None else knot_states(prop, knots)
+    mean, rms = _K.knot_moments(knots.tau, knots.y, np.ascontiguousarray(row, dtype=float),
+                                Ls, codes, prop.taylor_degree)
+    return float(mean), float(rms)
+
+
+def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: np.ndarray,
+                   states: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
     """Min and max over the knots' span of ``f = row . y`` (``f' = drow . y``), exact.
 
     On a knot interval of length ``r`` the cubic Hermite interpolant ``H`` of ``f`` satisfies
@@ -327,17 +363,11 @@ def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: n
     value at the knots are refined on their Taylor polynomial
     (:func:`geardyn.integrate._exact_kernels.knot_extremes`).
     """
-    s = knots.s
-    ne = s.shape[0]
-    codes = ((s[:, :-1] + 1).T @ (3 ** np.arange(ne))).astype(np.int64) if ne else \
-        np.zeros(max(knots.tau.size - 1, 0), dtype=np.int64)
-    uniq, inv = np.unique(codes, return_inverse=True)
-    Ls = np.empty((max(uniq.size, 1), prop.N, prop.N))
-    for c, code in enumerate(uniq):
-        Ls[c] = prop.generator_cached(s[:, int(np.flatnonzero(codes == code)[0])])
+    Ls, inv = states if states is not None else knot_states(prop, knots)
     nb = prop.norm_bound
     b4 = float(np.linalg.norm(row / prop.scaling)) * nb**4 * math.exp(nb * prop.h)
-    lo, hi = _K.knot_extremes(knots.tau, knots.y, s, np.ascontiguousarray(row, dtype=float),
+    lo, hi = _K.knot_extremes(knots.tau, knots.y, knots.s,
+                              np.ascontiguousarray(row, dtype=float),
                               np.ascontiguousarray(drow, dtype=float), Ls,
                               inv.astype(np.int64).reshape(-1), prop.scaling, b4,
                               prop.taylor_degree)
