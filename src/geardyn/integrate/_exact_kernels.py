@@ -155,13 +155,7 @@ def norm_bound(L, d, n, ML, WC, EO1, e0b):
 
     ``ML``, ``WC``, ``EO1`` (the oscillator columns of ``EO``) and ``e0b = |E0_e| + b_e``:
     the rows of the nonlinear elements."""
-    N = L.shape[0]
-    acc = 0.0
-    for i in range(N):
-        for j in range(N):
-            v = d[i] * L[i, j] / d[j]
-            acc += v * v
-    bound = math.sqrt(acc)
+    bound = scaled_norm(L, d)
     n2 = 2 * n
     for e in range(ML.shape[0]):
         a2 = 0.0
@@ -807,6 +801,8 @@ def knot_moments(tau, y, row, Ls, codes, P):
     P`` (the Taylor degree exact for ``r <= h``); ``int f = r sum_j b_j / (j + 1)``, and the
     square's coefficients beyond degree ``P`` are below the truncation of the series itself."""
     K = tau.size
+    if K < 2 or tau[K - 1] <= tau[0]:
+        return _dot(row, y[:, 0]), 0.0
     N = y.shape[0]
     nc = Ls.shape[0]
     R = np.empty((nc, P + 1, N))  # row L^j / j! per state
@@ -819,7 +815,7 @@ def knot_moments(tau, y, row, Ls, codes, P):
                 for m in range(N):
                     acc += R[c, j - 1, m] * Ls[c, m, i]
                 R[c, j, i] = acc / j
-    B = np.empty((max(K - 1, 0), P + 1))
+    B = np.empty((K - 1, P + 1))
     inv = np.empty(2 * P + 2)  # 1 / (m + 1): no division in the loops
     for m in range(2 * P + 2):
         inv[m] = 1.0 / (m + 1)
@@ -841,8 +837,6 @@ def knot_moments(tau, y, row, Ls, codes, P):
             acc_int += B[k, j] * inv[j]
             rp *= r
         s1 += r * acc_int
-    if K < 2 or span <= 0.0:
-        return _dot(row, y[:, 0]), 0.0
     mean = s1 / span
     s2 = 0.0
     for k in range(K - 1):

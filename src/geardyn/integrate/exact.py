@@ -304,7 +304,7 @@ def _static(system: System) -> _Static:
                  forcing=tuple(forcing), mf_terms=mf_terms, w_r=w_r,
                  c_norm=float(np.linalg.norm(MC, 2)),
                  e_norm=e_norm,
-                 bound_parts=(bool((nonlin != 0).any()), ML[nonlin != 0], WC[nonlin != 0],
+                 bound_parts=(ML[nonlin != 0], WC[nonlin != 0],
                               EO[nonlin != 0, 1:],
                               np.abs(EO[nonlin != 0, 0]) + gap[nonlin != 0]),
                  mf_pws=np.array([pw for pw, _ in mf_terms], dtype=float),
@@ -382,7 +382,7 @@ class ExactPropagator:
                            np.zeros((1, ne)), np.zeros((1, ne)), 0.0)
         sysi0 = (n, m, 1, st.nonlin)
         K.build_generator(st.base, sysf0, sysi0, L)
-        _, ML, WC, EO1, e0b = st.bound_parts
+        ML, WC, EO1, e0b = st.bound_parts
         self.norm_bound = float(K.norm_bound(L, d, n, ML, WC, EO1, e0b))
         n_min = max(1, int(math.ceil(T * self.norm_bound / options.step_norm)))
         if align is not None:

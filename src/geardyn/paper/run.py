@@ -197,7 +197,6 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
     chunks saved as they finish: an interrupted stage resumes)."""
     from geardyn.studies.maps import CURVES_JOURNAL, check_options, resolve_options
     from geardyn.studies.maps import map as regime_map
-    from geardyn.sweeps.executor import make_executor
     from geardyn.sweeps.store import ChunkStore
 
     problem = _problem(stage.call)
@@ -206,31 +205,27 @@ def map_stage(stage: Stage, sub: Path, settings: PaperSettings, argv: list[str],
     check_options(problem, o)
     out = _output(sub, "map", argv, {"map": o.identity(), "preset": problem.preset,
                                      "problem": problem.document}, force)
-    ex = executor or make_executor(jobs=c.get("jobs"))
-    try:
-        with out.guard():
-            result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
-                                grid=o.grid, curves=o.curves, solver=o.solver,
-                                integrator=o.integrator, settings=o.settings,
-                                start_at=o.start_at, start_max_step=o.start_max_step,
-                                max_curves=o.max_curves, executor=ex,
-                                store=ChunkStore(out.path, out.fingerprint),
-                                journal=out.file(CURVES_JOURNAL))
-            if result.status.value == "interrupted":
-                from geardyn.errors import Interrupted
+    with out.guard():
+        result = regime_map(problem, o.param, o.start, o.stop, o.omega_from, o.omega_to,
+                            grid=o.grid, curves=o.curves, solver=o.solver,
+                            integrator=o.integrator, settings=o.settings,
+                            start_at=o.start_at, start_max_step=o.start_max_step,
+                            max_curves=o.max_curves, jobs=c.get("jobs"),
+                            executor=executor,
+                            store=ChunkStore(out.path, out.fingerprint),
+                            journal=out.file(CURVES_JOURNAL))
+        if result.status.value == "interrupted":
+            from geardyn.errors import Interrupted
 
-                raise Interrupted(result.message)
-            result.write(out, attrs={"command_line": command_line_of(argv)})
-            _finish(out, result, curves=len(result.curves), codim2_points=len(result.codim2),
-                    cells=len(result.chart.cells) if result.chart is not None else 0,
-                    notes=result.notes,
-                    timing={"compute_s": result.compute_s, "curves_s": result.curves_s,
-                            "chart_s": result.chart_s,
-                            "per_curve_s": {t.id: t.seconds for t in result.curves}})
-        out.file(CURVES_JOURNAL).unlink(missing_ok=True)
-    finally:
-        if ex is not executor:
-            ex.close()
+            raise Interrupted(result.message)
+        result.write(out, attrs={"command_line": command_line_of(argv)})
+        _finish(out, result, curves=len(result.curves), codim2_points=len(result.codim2),
+                cells=len(result.chart.cells) if result.chart is not None else 0,
+                notes=result.notes,
+                timing={"compute_s": result.compute_s, "curves_s": result.curves_s,
+                        "chart_s": result.chart_s,
+                        "per_curve_s": {t.id: t.seconds for t in result.curves}})
+    out.file(CURVES_JOURNAL).unlink(missing_ok=True)
     print("\n".join(result.summary()))
 
 

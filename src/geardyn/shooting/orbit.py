@@ -368,7 +368,7 @@ def exact_extremes(prop: ExactPropagator, knots: Knots, row: np.ndarray, drow: n
     b4 = float(np.linalg.norm(row / prop.scaling)) * nb**4 * math.exp(nb * prop.h)
     lo, hi = _K.knot_extremes(knots.tau, knots.y, knots.s,
                               np.ascontiguousarray(row, dtype=float),
-                              np.ascontiguousarray(drow, dtype=float), Ls,
-                              inv.astype(np.int64).reshape(-1), prop.scaling, b4,
+                              np.ascontiguousarray(drow, dtype=float), Ls, inv,
+                              prop.scaling, b4,
                               prop.taylor_degree)
     return float(lo), float(hi)
