@@ -65,6 +65,31 @@ def test_complex_real_round_trip_and_sampling():
     assert np.allclose(basis.trig_matrix(t) @ A[0], evaluate(A[0], t))
 
 
+@pytest.mark.parametrize("derivative", [0, 1, 2])
+def test_evaluate_many_phases_matches_extended_precision(derivative):
+    # above OUTER_MAX phases x harmonics evaluate runs Horner in e^{it}; both branches must
+    # agree with the sum in extended precision (and with FFT sampling on a uniform grid)
+    from geardyn.harmonic import basis as B
+
+    rng = np.random.default_rng(7)
+    N = 400
+    real = rng.normal(size=(2, 2 * N + 1)) / (1.0 + np.arange(2 * N + 1)) ** 2
+    t = rng.uniform(-3.0, 40.0, size=(7, 300))
+    assert t.size * (N + 1) > B.OUTER_MAX
+    n = np.arange(N + 1)
+    c = to_complex(real).astype(np.clongdouble) * np.where(n == 0, 1, 2)
+    c = c * (1j * n.astype(np.longdouble)) ** derivative
+    phase = np.exp(1j * np.multiply.outer(t.astype(np.longdouble), n.astype(np.longdouble)))
+    exact = np.real(np.tensordot(c, phase, axes=([-1], [-1]))).astype(float)
+    got = evaluate(real, t, derivative)
+    assert got.shape == (2, 7, 300)
+    scale = np.max(np.abs(exact))
+    assert np.max(np.abs(got - exact)) < 1e-13 * scale * N ** derivative
+    grid = 2 * np.pi * np.arange(4096) / 4096
+    if derivative == 0:
+        assert np.max(np.abs(evaluate(real, grid) - samples(real, 4096))) < 1e-13
+
+
 # ---- linear limit -------------------------------------------------------------------------
 
 

@@ -334,3 +334,31 @@ def test_validation_messages(pair):
         simulate(pair, 5.0, 1, steps_per_period=1)
     with pytest.raises(ConfigError, match="x0"):
         simulate(pair, 5.0, 1, x0=[1.0])
+
+
+def test_reference_affine_rhs_equals_the_general_one():
+    # constant element stiffness: the reference integrator's right-hand side is the affine
+    # form A y + b(t); it must be the general formula's value in every contact state
+    from geardyn.integrate import reference as R
+
+    rng = np.random.default_rng(3)
+    for name in ("table1", "paper"):
+        system = g.preset(name).to_system().system
+        model = R._Model(system, 0.37)
+        assert not model.ex.varying_stiffness
+        for s in (-1, 0, 1):
+            state = np.array([s])
+            affine = model.rhs(state)
+            active = np.abs(state).astype(float)
+            ex, n = model.ex, model.n
+            for _ in range(20):
+                t = rng.uniform(0.0, 60.0)
+                y = rng.normal(size=2 * n)
+                c, sn = ex.trig(t)
+                k = ex.k0 * (1.0 + ex.Kc @ c + ex.Ks @ sn)
+                gforce = active * k * (ex.coord @ y[:n] - (ex.E0 + ex.Ec @ c + ex.Es @ sn)
+                                       - state * ex.gap)
+                f = ex.F0 + ex.Fc @ c + ex.Fs @ sn - model.K @ y[:n] - ex.load.T @ gforce
+                want = np.concatenate([y[n:], model.Minv @ f - model.MC @ y[n:]])
+                assert np.allclose(affine(t, y), want, rtol=1e-13,
+                                   atol=1e-13 * np.abs(want).max())

@@ -382,3 +382,18 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
                 c["mode"], c["runs"], c["transient"], c["record"])
             assert args.hb == bool(c.get("hb")) and args.omega == c.get("omega")
             assert args.jobs == c.get("jobs")
+
+
+def test_timing_runs_first_and_the_serial_stages_queue_beside_the_parallel_ones(paper_dir):
+    from geardyn.paper.run import BESIDE, execution_order
+
+    plan = stages(PaperSettings(quick=True))
+    kinds = [plan[i].kind for i in execution_order(plan)]
+    assert kinds[0] == "timing" and "timing" not in kinds[1:]
+    beside = [k in BESIDE for k in kinds[1:]]
+    assert any(beside) and beside == sorted(beside, reverse=True)
+    assert sorted(execution_order(plan)) == list(range(len(plan)))
+    out, _ = paper_dir
+    state = json.loads((out / "paper.json").read_text())
+    assert list(state["stages"]) == [s.key for s in plan]  # recorded in the plan's order
+    assert all(r["exit"] == 0 for r in state["stages"].values())

@@ -5,8 +5,12 @@ on its Fig. 3 case, a ratio of 5.8, without saying how accurate either result wa
 ratio needs both at the same accuracy, each near its own limit:
 
 * the **reference** is the kink-restarted ``solve_ivp`` integrator (DOP853, rtol 1e-11)
-  iterated to a Poincare fixed point, started from a fine Newmark steady state; it is
-  independent of both timed methods;
+  iterated to a Poincare fixed point; it is independent of both timed methods. It starts
+  from the exact orbit where the exact method applies (the fixed point it reaches is its
+  own: the start only saves it the transient, 53 periods on the Fig. 3 case), else from a
+  fine Newmark steady state. Newmark's error is measured on its own grid: against the exact
+  orbit where it applies (exact at any instant, and itself within ``shooting_error`` of the
+  reference), else against a reference run sampled on that grid;
 * the **error** of a steady state is the largest ``|x - x_ref|`` over one period divided by
   the peak-to-peak of ``x_ref``, per DOF, maximum over the DOFs;
 * **IHBM**: the smallest harmonic count on :data:`HB_LADDER` (harmonics per mesh harmonic)
@@ -68,6 +72,9 @@ class SteadyStateTiming:
     shooting_target: float | None = None
     shooting_iterations: int | None = None
     shooting_events_per_period: float | None = None
+    #: what Newmark's error is measured against on its grid: ``exact orbit`` or
+    #: ``reference integrator``
+    newmark_reference: str = "reference integrator"
 
     @property
     def ratio(self) -> float:
@@ -123,9 +130,15 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
         nsp0 = default_steps_per_period(system, W)
         hb(2 * mesh_harmonic)  # compile / load every kernel before timing
         steady_state(system, W, max_periods=2, steps_per_period=nsp0, record_orbit=False)
-        fine = steady_state(system, W, tol=1e-12, steps_per_period=8 * nsp0,
-                            max_periods=50_000, record_orbit=False)
-        ref = steady_state(system, W, method="reference", tol=1e-11, x0=fine.x, v0=fine.v,
+        exact = _exact_orbit(system, W)
+        if exact is not None:
+            n = system.n_dof
+            x0, v0 = exact.state[:n], exact.state[n:]
+        else:
+            fine = steady_state(system, W, tol=1e-12, steps_per_period=8 * nsp0,
+                                max_periods=50_000, record_orbit=False)
+            x0, v0 = fine.x, fine.v
+        ref = steady_state(system, W, method="reference", tol=1e-11, x0=x0, v0=v0,
                            steps_per_period=2048 * mesh_harmonic, max_periods=2000)
         if not ref.converged:
             from geardyn.errors import IntegrationError
@@ -156,9 +169,12 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
             nsp = int(math.ceil(f * nsp0))
             ss = steady_state(system, W, tol=target / 100, steps_per_period=nsp,
                               max_periods=50_000, record_orbit=True)
-            r = simulate(system, W, 1, method="reference", x0=ref.x, v0=ref.v,
-                         steps_per_period=nsp)
-            err = rel_err(ss.orbit.x, r.x) if ss.converged else math.inf
+            if exact is not None:
+                on_grid = exact.displacement(ss.orbit.tau)
+            else:
+                on_grid = simulate(system, W, 1, method="reference", x0=ref.x, v0=ref.v,
+                                   steps_per_period=nsp).x
+            err = rel_err(ss.orbit.x, on_grid) if ss.converged else math.inf
             nm_choice = (nsp, err, ss.periods)
             if err <= target:
                 break
@@ -172,7 +188,22 @@ def steady_state_timing(system: Any, W: float, *, mesh_harmonic: int = 1,
         hb_harmonics=N, hb_error=hb_err, hb_iterations=sol.iterations, hb_seconds=hb_s,
         hb_repeats=hb_n, newmark_steps_per_period=nsp, newmark_error=nm_err,
         newmark_periods=nm_periods, newmark_seconds=nm_s, newmark_repeats=nm_n,
-        met_target=bool(hb_err <= target and nm_err <= target), **shot)
+        met_target=bool(hb_err <= target and nm_err <= target),
+        newmark_reference="exact orbit" if exact is not None else "reference integrator",
+        **shot)
+
+
+def _exact_orbit(system: Any, W: float) -> Any:
+    """The exact periodic orbit at :data:`SHOOTING_TARGET` from the static state, or ``None``
+    where the exact method does not apply or shooting does not converge."""
+    from geardyn.integrate.exact import applies
+    from geardyn.shooting import ShootingOptions, shoot
+
+    if not applies(system):
+        return None
+    orbit = shoot(system, W, options=ShootingOptions(tol=SHOOTING_TARGET / 10),
+                  raise_on_failure=False)
+    return orbit if orbit.converged else None
 
 
 def _shooting(system: Any, W: float, ref_tau: np.ndarray, ref_x: np.ndarray, repeats: int,

@@ -31,9 +31,12 @@ Run every computation behind the seed's results and write to --out DIR:
                                 table with verdicts decided by stated rules, the timing,
                                 every figure (report.html embeds them: no network needed)
   paper.json, logs/             the state of every stage, each stage's console output
-Each sub-folder is an ordinary geardyn run folder (CSV, netCDF, config.toml, run.json) that
-'geardyn plot' can redraw. Units: omega = w1/w0 (dimensionless), c0, e0, f0 dimensionless,
-amplitudes of q = x1 - x2 dimensionless, times in seconds. Progress is printed per stage; a
+Order: the timing stage first, alone (it measures); then, with two or more jobs, the
+serial stages (compare, frc) one after another in a side process while the parallel
+ones (bifurcation, map, sweep) run on the worker pool. Each sub-folder is an ordinary
+geardyn run folder (CSV, netCDF, config.toml, run.json) that 'geardyn plot' can redraw.
+Units: omega = w1/w0 (dimensionless), c0, e0, f0 dimensionless, amplitudes of q = x1 - x2
+dimensionless, times in seconds. Progress is printed per stage; a
 rerun on the same DIR skips finished stages and resumes interrupted ones. A failed stage is
 reported (exit status 3) without stopping the others. --quick: coarse resolution (fewer
 values, periods, points; looser timing target), same model and operating points. The gear
@@ -47,8 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="coarse version (well under a minute): fewer bifurcation values "
                         "and periods, shorter curves, timing at error 1e-4 instead of 1e-6")
     parser.add_argument("--jobs", metavar="J", type=common.positive_int,
-                        help="worker processes of the bifurcation stages (default: every "
-                        "core); results do not depend on it")
+                        help="worker processes of the parallel stages (default: every core; "
+                        "with 2 or more, the serial stages run beside them in one more "
+                        "process); results do not depend on it")
     common.add_debug_option(parser)
     common.add_output_options(parser)
 

@@ -126,12 +126,27 @@ def evaluate(real: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray
     c = to_complex(real)
     n = np.arange(c.shape[-1])
     t = np.asarray(t, dtype=float)
-    phase = np.exp(1j * np.multiply.outer(t, n))  # t.shape + (N+1,)
     weight = (1j * n) ** derivative
     weight = weight * np.where(n == 0, 1.0, 2.0)
     # x(t) = Re sum_n w_n c_n e^{int}; w_0 = 1, w_n = 2
     cw = c * weight
-    return np.real(np.tensordot(cw, phase, axes=([-1], [-1])))
+    if t.size * n.size <= OUTER_MAX:
+        phase = np.exp(1j * np.multiply.outer(t, n))  # t.shape + (N+1,)
+        return np.real(np.tensordot(cw, phase, axes=([-1], [-1])))
+    # many phases and harmonics: Horner in z = e^{it} (the table of e^{int} would cost an
+    # exp per entry and its memory: 1000 harmonics on 40960 phases were 1.2 s and 650 MB)
+    z = np.exp(1j * t)
+    lead = (1,) * t.ndim
+    acc = np.broadcast_to(cw[..., -1].reshape(cw.shape[:-1] + lead),
+                          cw.shape[:-1] + t.shape).copy()
+    for k in range(n.size - 2, -1, -1):
+        acc *= z
+        acc += cw[..., k].reshape(cw.shape[:-1] + lead)
+    return np.real(acc)
+
+
+#: largest ``phases x harmonics`` that :func:`evaluate` tabulates ``e^{int}`` for
+OUTER_MAX = 1 << 15
 
 
 def real_product_matrix(c2: np.ndarray, n_harmonics: int) -> np.ndarray:

@@ -76,6 +76,8 @@ class _Model:
         ex, n, Minv, MC, K = self.ex, self.n, self.Minv, self.MC, self.K
         active = np.abs(s).astype(float)
         shift = s * ex.gap
+        if not ex.varying_stiffness:
+            return self._affine_rhs(active, shift)
 
         def fun(t: float, y: np.ndarray) -> np.ndarray:
             x, v = y[:n], y[n:]
@@ -86,6 +88,27 @@ class _Model:
             g = active * k * (ex.coord @ x - E - shift)
             f = F - K @ x - ex.load.T @ g
             return np.concatenate([v, Minv @ f - MC @ v])
+
+        return fun
+
+    def _affine_rhs(self, active: np.ndarray, shift: np.ndarray):
+        """The same right-hand side for constant element stiffness, written as ``y' = A y +
+        b0 + Bc cos + Bs sin`` (the state frozen): a few array operations a call instead of a
+        dozen (the solver calls it about 15 times a step)."""
+        ex, n = self.ex, self.n
+        D = (active * ex.k0)[:, None] * ex.load  # row e: |s_e| k0_e load_e
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -self.Minv @ (self.K + D.T @ ex.coord)
+        A[n:, n:] = -self.MC
+        b0 = np.concatenate([np.zeros(n), self.Minv @ (ex.F0 + D.T @ (ex.E0 + shift))])
+        Bc = np.vstack([np.zeros((n, ex.Fc.shape[1])), self.Minv @ (ex.Fc + D.T @ ex.Ec)])
+        Bs = np.vstack([np.zeros((n, ex.Fs.shape[1])), self.Minv @ (ex.Fs + D.T @ ex.Es)])
+        rates = ex.harmonics * ex.omega
+
+        def fun(t: float, y: np.ndarray) -> np.ndarray:
+            arg = rates * t
+            return A @ y + b0 + Bc @ np.cos(arg) + Bs @ np.sin(arg)
 
         return fun
 

@@ -309,16 +309,46 @@ class _SharedPool:
             self.executor = None
 
 
+#: the stage kinds that run in one process each, beside the parallel stages: they keep one
+#: core busy while a parallel stage's serial parts (a map's curve tracing, a pool's start)
+#: leave it idle. The timing stage is not among them: it measures, so it runs alone.
+BESIDE = ("compare", "frc")
+
+
+def _beside_task(task: tuple[Stage, Path, PaperSettings, bool]) -> dict[str, Any]:
+    """One stage in the side worker (picklable)."""
+    from geardyn.harmonic import kernels
+
+    stage, root, settings, force = task
+    with kernels.using("numba"):
+        return run_stage(stage, root, settings, force)
+
+
+def execution_order(plan: list[Stage]) -> list[int]:
+    """The order the stages start in (indices into ``plan``): the timing stage first, while
+    nothing else runs; then the serial stages (:data:`BESIDE`: queued at once on the side
+    worker, which runs them one after another); then the parallel ones, each as planned."""
+    def rank(i: int) -> int:
+        kind = plan[i].kind
+        return 0 if kind == "timing" else 1 if kind in BESIDE else 2
+
+    return sorted(range(len(plan)), key=rank)
+
+
 def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
               echo: Callable[[str], None] = print,
               command_line: str = "geardyn paper") -> dict[str, Any]:
     """Every stage into ``root`` (resuming finished ones), then the report.
 
     The stages run on the compiled kernels throughout: the time integrations load numba
-    anyway, and then its kernels are the faster ones at any harmonic count."""
+    anyway, and then its kernels are the faster ones at any harmonic count. With two or more
+    jobs the serial stages (:data:`BESIDE`) run in a side worker process, one after another,
+    while this process runs the parallel stages on the shared pool; the timing stage runs
+    first, alone. Every stage writes only its own folder, so the order changes no result."""
     from geardyn.harmonic import kernels
     from geardyn.io.store import write_json
     from geardyn.paper.build import write_report
+    from geardyn.sweeps.executor import ProcessExecutor, cpu_count
 
     plan = stages(settings)
     state_path = root / STATE
@@ -326,20 +356,60 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
                              "command_line": command_line}
     t_all = time.perf_counter()
     pool = _SharedPool(settings.jobs)
+    side = None
+    beside: dict[Any, Stage] = {}
+    n = len(plan)
+
+    def record(stage: Stage, rec: dict[str, Any], named: bool) -> None:
+        state["stages"][stage.key] = rec
+        write_json(state_path, state)  # progress survives an interruption
+        tail = f" ({rec['error']})" if rec.get("error") else ""
+        name = f"{stage.key}: " if named else ""
+        echo(f"      {name}{rec['status']} in {rec['seconds']:.1f} s{tail}")
+
+    def collect(block: bool) -> None:
+        while beside:
+            done = side.wait_first(beside) if block else {f for f in beside if f.done()}
+            if not done:
+                return
+            for f in done:
+                stage = beside.pop(f)
+                try:
+                    rec = side.result(f)
+                except Exception as exc:  # noqa: BLE001 - the worker died: the stage failed
+                    rec = {"status": "failed (exit 3)", "seconds": 0.0, "exit": 3,
+                           "error": f"the side worker failed: {type(exc).__name__}: {exc}"}
+                record(stage, rec, named=True)
+
+    ok = False
     try:
-        for i, stage in enumerate(plan, 1):
-            echo(f"[{i}/{len(plan)}] {stage.figure}: {stage.key} ...")
+        for i in execution_order(plan):
+            stage = plan[i]
+            if stage.kind in BESIDE and (settings.jobs or cpu_count()) >= 2:
+                if side is None:
+                    side = ProcessExecutor(1)
+                echo(f"[{i + 1}/{n}] {stage.figure}: {stage.key} ... (beside the next stages)")
+                beside[side.submit(_beside_task, (stage, root, settings, force))] = stage
+                continue
+            echo(f"[{i + 1}/{n}] {stage.figure}: {stage.key} ...")
             with kernels.using("numba"):
                 rec = run_stage(stage, root, settings, force,
                                 executor=pool.get() if stage.kind in PARALLEL else None)
             if rec["exit"] != 0:
                 pool.drop()  # a failure may have broken it: the next stage starts a new one
-            state["stages"][stage.key] = rec
-            write_json(state_path, state)  # progress survives an interruption
-            tail = f" ({rec['error']})" if rec.get("error") else ""
-            echo(f"      {rec['status']} in {rec['seconds']:.1f} s{tail}")
+            record(stage, rec, named=bool(beside))
+            if side is not None:
+                collect(block=False)
+        if side is not None:
+            collect(block=True)
+        ok = True
     finally:
         pool.drop()
+        if side is not None:
+            # after Ctrl-C or SIGTERM the side stage stops at once: its journal keeps its
+            # finished points, and a rerun resumes it
+            side.close() if ok else side.abort()
+    state["stages"] = {s.key: state["stages"][s.key] for s in plan if s.key in state["stages"]}
     state["seconds"] = time.perf_counter() - t_all
     write_json(state_path, state)
     echo("writing the report ...")
