@@ -92,6 +92,64 @@ def command_wall_time(repeats: int = 5, env: dict | None = None) -> tuple[float,
     return min(walls), statistics.median(walls), line
 
 
+#: the commit that resolved issue 4 (its RESULTS.md: the command at 0.69/0.73 s min/median
+#: on the machine of that day)
+ISSUE4_COMMIT = "9fc1e97"
+
+
+def _launcher(src: str, folder: str) -> list[str]:
+    """A console script for the package in ``src`` (the figure worker needs one)."""
+    import os
+
+    exe = os.path.join(folder, "geardyn")
+    with open(exe, "w") as fh:
+        fh.write(f"#!{sys.executable}\nimport sys\nsys.path.insert(0, {src!r})\n"
+                 "from geardyn.cli.main import entry\nentry()\n")
+    os.chmod(exe, 0o755)
+    return [exe]
+
+
+def against_issue4(repeats: int = 9) -> tuple[dict[str, list[float]], str] | None:
+    """The whole command of today against the issue-4 command (``git archive`` of
+    :data:`ISSUE4_COMMIT`), alternating in fresh processes on this machine; ``None`` without
+    the git history."""
+    import os
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    tmp = tempfile.mkdtemp(prefix="bench_frc_issue4.")
+    try:
+        arch = subprocess.run(["git", "-C", str(root), "archive", ISSUE4_COMMIT, "src"],
+                              capture_output=True)
+        if arch.returncode != 0:
+            return None
+        subprocess.run(["tar", "-x", "-C", tmp], input=arch.stdout, check=True)
+        argv = ["frc", "--preset", "table1", "--from", str(ISSUE_RANGE[0]), "--to",
+                str(ISSUE_RANGE[1]), "--harmonics", str(HARMONICS)]
+        for k, v in ISSUE_SETS.items():
+            argv += ["--set", f"{k}={v}"]
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("GEARDYN_KERNELS", "GEARDYN_FIGURE_WORKER", "PYTHONPATH")}
+        os.makedirs(os.path.join(tmp, "old"))
+        os.makedirs(os.path.join(tmp, "new"))
+        runs = {f"issue 4 ({ISSUE4_COMMIT})": _launcher(os.path.join(tmp, "src"),
+                                                        os.path.join(tmp, "old")),
+                "today": _launcher(str(root / "src"), os.path.join(tmp, "new"))}
+        walls: dict[str, list[float]] = {k: [] for k in runs}
+        for i in range(repeats + 1):  # the first round is untimed (bytecode, page cache)
+            for name, exe in runs.items():
+                out = tempfile.mkdtemp(dir=tmp)
+                t = time.perf_counter()
+                subprocess.run([*exe, *argv, "--out", out], env=env, capture_output=True,
+                               check=True)
+                if i:
+                    walls[name].append(time.perf_counter() - t)
+                shutil.rmtree(out, ignore_errors=True)
+        return walls, " ".join(argv)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def import_breakdown() -> list[tuple[str, float]]:
     """Fresh-process wall time of the pieces the command needs (min of 3 each)."""
     steps = [("python -c pass", "pass"),
@@ -199,6 +257,20 @@ def main() -> None:
         lo, med, line = command_wall_time(env=env)
         print(f"| {label} | {lo:.2f} s | {med:.2f} s |")
     print(f"\ncommand output: `{line}`\n")
+    side = against_issue4()
+    if side is None:
+        print("(the issue-4 command: no git history here, skipped)\n")
+    else:
+        walls, args = side
+        print("| whole command, alternating in fresh processes (9 runs each) | min | median | "
+              "median / issue 4 |")
+        print("|---|---|---|---|")
+        ref = statistics.median(next(iter(walls.values())))
+        for name, w in walls.items():
+            print(f"| {name} | {min(w):.2f} s | {statistics.median(w):.2f} s | "
+                  f"{statistics.median(w) / ref:.2f} |")
+        print(f"\n`geardyn {args}`, both with the figure worker and the NumPy kernels "
+              "(the default of each)\n")
     print("| start-up piece (fresh process) | wall |")
     print("|---|---|")
     for name, t in import_breakdown():
