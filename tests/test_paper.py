@@ -385,14 +385,18 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
 
 
 def test_timing_runs_first_and_the_serial_stages_queue_beside_the_parallel_ones(paper_dir):
-    from geardyn.paper.run import BESIDE, execution_order
+    from geardyn.paper.run import execution_order, runs_beside
 
     plan = stages(PaperSettings(quick=True))
-    kinds = [plan[i].kind for i in execution_order(plan)]
-    assert kinds[0] == "timing" and "timing" not in kinds[1:]
-    beside = [k in BESIDE for k in kinds[1:]]
+    order = [plan[i] for i in execution_order(plan)]
+    assert order[0].kind == "timing" and all(s.kind != "timing" for s in order[1:])
+    beside = [runs_beside(s) for s in order[1:]]
     assert any(beside) and beside == sorted(beside, reverse=True)
     assert sorted(execution_order(plan)) == list(range(len(plan)))
+    # the serial kinds and the curve-tracing maps beside; the diagrams and charts on the pool
+    assert {s.kind for s in plan if runs_beside(s)} == {"compare", "frc", "map"}
+    assert all(s.call["curves"] != "none" for s in plan if runs_beside(s) and s.kind == "map")
+    assert all(not runs_beside(s) for s in plan if s.kind in ("bifurcation", "sweep"))
     out, _ = paper_dir
     state = json.loads((out / "paper.json").read_text())
     assert list(state["stages"]) == [s.key for s in plan]  # recorded in the plan's order

@@ -310,27 +310,37 @@ class _SharedPool:
 
 
 #: the stage kinds that run in one process each, beside the parallel stages: they keep one
-#: core busy while a parallel stage's serial parts (a map's curve tracing, a pool's start)
-#: leave it idle. The timing stage is not among them: it measures, so it runs alone.
+#: core busy while a parallel stage's serial parts (a pool's start, a chain longer than the
+#: others) leave it idle. The timing stage is not among them: it measures, so it runs alone.
 BESIDE = ("compare", "frc")
 
 
+def runs_beside(stage: Stage) -> bool:
+    """Whether ``stage`` runs in the side worker: the serial kinds (:data:`BESIDE`) and the
+    maps that trace curves (two-parameter continuation is serial; their charts are small),
+    run with the side worker's one process."""
+    if stage.kind in BESIDE:
+        return True
+    return stage.kind == "map" and stage.call.get("curves", "none") != "none"
+
+
 def _beside_task(task: tuple[Stage, Path, PaperSettings, bool]) -> dict[str, Any]:
-    """One stage in the side worker (picklable)."""
+    """One stage in the side worker (picklable); a map's chart runs in this process."""
     from geardyn.harmonic import kernels
+    from geardyn.sweeps.executor import SerialExecutor
 
     stage, root, settings, force = task
     with kernels.using("numba"):
-        return run_stage(stage, root, settings, force)
+        return run_stage(stage, root, settings, force,
+                         executor=SerialExecutor() if stage.kind == "map" else None)
 
 
 def execution_order(plan: list[Stage]) -> list[int]:
     """The order the stages start in (indices into ``plan``): the timing stage first, while
-    nothing else runs; then the serial stages (:data:`BESIDE`: queued at once on the side
-    worker, which runs them one after another); then the parallel ones, each as planned."""
+    nothing else runs; then the stages of the side worker (:func:`runs_beside`: queued at
+    once, run one after another); then the parallel ones, each as planned."""
     def rank(i: int) -> int:
-        kind = plan[i].kind
-        return 0 if kind == "timing" else 1 if kind in BESIDE else 2
+        return 0 if plan[i].kind == "timing" else 1 if runs_beside(plan[i]) else 2
 
     return sorted(range(len(plan)), key=rank)
 
@@ -342,9 +352,9 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
 
     The stages run on the compiled kernels throughout: the time integrations load numba
     anyway, and then its kernels are the faster ones at any harmonic count. With two or more
-    jobs the serial stages (:data:`BESIDE`) run in a side worker process, one after another,
-    while this process runs the parallel stages on the shared pool; the timing stage runs
-    first, alone. Every stage writes only its own folder, so the order changes no result."""
+    jobs the serial stages (:func:`runs_beside`) run in a side worker process, one after
+    another, while this process runs the parallel stages on the shared pool; the timing stage
+    runs first, alone. Every stage writes only its own folder, so the order changes no result."""
     from geardyn.harmonic import kernels
     from geardyn.io.store import write_json
     from geardyn.paper.build import write_report
@@ -385,7 +395,7 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     try:
         for i in execution_order(plan):
             stage = plan[i]
-            if stage.kind in BESIDE and (settings.jobs or cpu_count()) >= 2:
+            if runs_beside(stage) and (settings.jobs or cpu_count()) >= 2:
                 if side is None:
                     side = ProcessExecutor(1)
                 echo(f"[{i + 1}/{n}] {stage.figure}: {stage.key} ... (beside the next stages)")
