@@ -32,15 +32,15 @@ Run every computation behind the seed's results and write to --out DIR:
                                 every figure (report.html embeds them: no network needed)
   paper.json, logs/             the state of every stage, each stage's console output
 Order: the timing stage first, alone (it measures); then, with two or more jobs, the
-serial stages (compare, frc) one after another in a side process while the parallel
-ones (bifurcation, map, sweep) run on the worker pool. Each sub-folder is an ordinary
-geardyn run folder (CSV, netCDF, config.toml, run.json) that 'geardyn plot' can redraw.
-Units: omega = w1/w0 (dimensionless), c0, e0, f0 dimensionless, amplitudes of q = x1 - x2
-dimensionless, times in seconds. Progress is printed per stage; a
-rerun on the same DIR skips finished stages and resumes interrupted ones. A failed stage is
-reported (exit status 3) without stopping the others. --quick: coarse resolution (fewer
-values, periods, points; looser timing target), same model and operating points. The gear
-parameters of the presets used (paper, table1) are listed below."""
+serial stages (compare, frc, and the maps that trace fold curves) one after another in a
+side process while the others (bifurcation, regime charts, sweep) run on the worker pool.
+Each sub-folder is an ordinary geardyn run folder (CSV, netCDF, config.toml, run.json)
+that 'geardyn plot' can redraw. Units: omega = w1/w0 (dimensionless), c0, e0, f0
+dimensionless, amplitudes of q = x1 - x2 dimensionless, times in seconds. Progress is
+printed per stage; a rerun on the same DIR skips finished stages and resumes interrupted
+ones. A failed stage is reported (exit status 3) without stopping the others. --quick:
+coarse resolution (fewer values, periods, points; looser timing target), same model and
+operating points. The gear parameters of the presets used (paper, table1) are listed below."""
 
 EPILOG = common.parameter_help()
 
