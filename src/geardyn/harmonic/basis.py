@@ -118,6 +118,11 @@ def samples(real: np.ndarray, n_samples: int) -> np.ndarray:
     return np.fft.irfft(spec, n_samples)
 
 
+#: largest ``phases x harmonics`` that :func:`evaluate` tabulates ``e^{int}`` for (above,
+#: Horner in ``e^{it}``)
+OUTER_MAX = 1 << 15
+
+
 def evaluate(real: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray:
     """Signals (last axis coefficients) and their ``d^k/dt^k`` at arbitrary phases ``t``.
 
@@ -144,9 +149,6 @@ def evaluate(real: np.ndarray, t: np.ndarray, derivative: int = 0) -> np.ndarray
         acc += cw[..., k].reshape(cw.shape[:-1] + lead)
     return np.real(acc)
 
-
-#: largest ``phases x harmonics`` that :func:`evaluate` tabulates ``e^{int}`` for
-OUTER_MAX = 1 << 15
 
 
 def real_product_matrix(c2: np.ndarray, n_harmonics: int) -> np.ndarray:

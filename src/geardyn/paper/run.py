@@ -309,9 +309,9 @@ class _SharedPool:
             self.executor = None
 
 
-#: the stage kinds that run in one process each, beside the parallel stages: they keep one
-#: core busy while a parallel stage's serial parts (a pool's start, a chain longer than the
-#: others) leave it idle. The timing stage is not among them: it measures, so it runs alone.
+#: the serial stage kinds: with two or more jobs they run in a side worker, one after
+#: another, keeping one core busy while the parallel stages leave it idle (a pool's start, a
+#: chain longer than the others). The timing stage is not among them: it measures, alone.
 BESIDE = ("compare", "frc")
 
 
@@ -369,6 +369,7 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     side = None
     beside: dict[Any, Stage] = {}
     n = len(plan)
+    two_lanes = (settings.jobs or cpu_count()) >= 2
 
     def record(stage: Stage, rec: dict[str, Any], named: bool) -> None:
         state["stages"][stage.key] = rec
@@ -395,7 +396,7 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     try:
         for i in execution_order(plan):
             stage = plan[i]
-            if runs_beside(stage) and (settings.jobs or cpu_count()) >= 2:
+            if two_lanes and runs_beside(stage):
                 if side is None:
                     side = ProcessExecutor(1)
                 echo(f"[{i + 1}/{n}] {stage.figure}: {stage.key} ... (beside the next stages)")
