@@ -446,3 +446,41 @@ def test_static_state_of_many_elements_is_the_equilibrium(load, monkeypatch):
     enumerated = static_equilibrium(small, 0.3)
     monkeypatch.setattr(_excitation, "STATIC_ENUMERATE_MAX", 0)
     np.testing.assert_allclose(static_equilibrium(small, 0.3), enumerated, rtol=0, atol=1e-13)
+
+
+
+def _visited_states(tr) -> set:
+    cur = [int(v) for v in tr.s0]
+    visited = {tuple(cur)}
+    for e, state in zip(tr.events.element, tr.events.state, strict=True):
+        cur[int(e)] = int(state)
+        visited.add(tuple(cur))
+    return visited
+
+
+@pytest.mark.parametrize("slots", [1, 2])
+def test_fewer_cache_slots_than_contact_states_give_the_same_run(slots):
+    """Fewer cache slots than the contact states a run reaches: states that share a slot
+    are rebuilt when reached again, and the run is the one with a slot per state, to the
+    bit (monodromy and frequency derivative included)."""
+    system = _backlash_chain(3, [0.05, 0.08], 0.3)
+    z0 = np.array([0.5, -0.4, 0.3, 0.0, 0.2, -0.1])
+    kw = dict(monodromy=True, dW=True)
+    full = ExactPropagator(system, 0.7).trajectory(z0, 6, **kw)
+    small = ExactPropagator(system, 0.7, ExactOptions(cache_slots=slots)).trajectory(z0, 6,
+                                                                                     **kw)
+    assert len(_visited_states(full)) > slots
+    assert small.stats["state_builds"] > full.stats["state_builds"] == len(_visited_states(full))
+    for a, b in ((full.z_end, small.z_end), (full.monodromy, small.monodromy),
+                 (full.dW, small.dW), (full.poincare, small.poincare),
+                 (full.events.tau, small.events.tau)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_linear_element_takes_no_slot_digit():
+    """A linear element (no gap) beside a backlash element: each contact state reached is
+    built once (the cache is keyed by the nonlinear elements' states only)."""
+    system = _backlash_chain(3, [0.0, 0.08], 0.3)
+    tr = ExactPropagator(system, 0.7).trajectory(np.array([0.5, -0.4, 0.3, 0.0, 0.2, -0.1]), 6)
+    assert len(tr.events) > 10
+    assert tr.stats["state_builds"] == len(_visited_states(tr)) >= 2

@@ -29,7 +29,8 @@ grid point ``k`` of a period, ``binom`` binomial coefficients, ``crow[e]`` the r
 
 ``sysi`` (ints): ``n, m, nsp, nonlinear flags (array)``; ``sysx`` (floats): ``h, T, W``.
 
-``cache``: per contact state (direct-mapped slots keyed by the base-3 state index):
+``cache``: per contact state (direct-mapped slots keyed by the base-3 index of the
+nonlinear elements' states, :func:`state_index`):
 ``key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha, Mz, Rk, Gz, Pw`` (see :func:`ensure_slot`).
 """
 
@@ -227,12 +228,18 @@ def _lmul(Lt, X, out, n2):
 
 
 @njit(cache=True, inline="always")
-def state_index(s):
+def state_index(s, nonlin):
+    """Index of the contact states ``s`` among the ``3^m`` combinations of the ``m``
+    nonlinear elements (:func:`geardyn.model.contact.state_index` of their states): a
+    linear element's ``+1`` takes no digit, so with a slot per combination the direct-mapped
+    cache has no collisions (with the digit, a linear element sent every state to one slot
+    of three)."""
     idx = 0
     p = 1
     for e in range(s.size):
-        idx += (s[e] + 1) * p
-        p *= 3
+        if nonlin[e] != 0:
+            idx += (s[e] + 1) * p
+            p *= 3
     return idx
 
 
@@ -255,7 +262,7 @@ def ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters):
     (``Phi`` the z block of ``exp(L h)``) for the tangent over runs of full steps.
     """
     key, Lc, Ez, Fz, Fok, Sz, B4h, Pd, rho, alpha_h, Mz, Rk, Gz, Pw, ealpha, Fk = cache
-    idx = state_index(s)
+    idx = state_index(s, sysi[3])
     slot = idx % key.size
     if key[slot] == idx and (Fok[slot] == 1 or not want_dW):
         return slot
@@ -987,7 +994,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
         u0[e] = _dot(crow[e], y)
         du0[e] = _dot(cdrow[e], y)
     th = th0
-    idx = state_index(s)
+    idx = state_index(s, nonlin)
     slot = idx % key.size
     if key[slot] != idx or (want_dW and Fok[slot] == 0):
         slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
@@ -1044,7 +1051,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
             n_ev = 0
             moved = th > 0.0
             while True:
-                idx = state_index(s)
+                idx = state_index(s, nonlin)
                 slot = idx % key.size
                 if key[slot] != idx or (want_dW and Fok[slot] == 0):
                     slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)
@@ -1201,7 +1208,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
             if status != STATUS_OK:
                 return status, k
             # the state may have changed (and a slot been rebuilt): look it up again
-            idx = state_index(s)
+            idx = state_index(s, nonlin)
             slot = idx % key.size
             if key[slot] != idx or (want_dW and Fok[slot] == 0):
                 slot = ensure_slot(s, want_dW, sysf, sysi, sysx, cache, counters)

@@ -609,12 +609,14 @@ class ExactPropagator:
         per_step = self._static.hints.get("events_per_step", 0.0)
         cap = int(64 + 1.5 * per_step * (n_steps + 1)) if store_events else 0
         counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
+        builds = 0  # state builds of earlier tries (a retry finds their slots built)
         while True:
             ev_tau = np.zeros(cap)
             ev_elem = np.zeros(cap, dtype=np.int64)
             ev_state = np.zeros(cap, dtype=np.int64)
             ev_z = np.zeros((n2, cap))
             yy, ss, YY, ee = y.copy(), s.copy(), Y.copy(), eta.copy()
+            builds += int(counters[K.C_BUILDS])
             counters[:] = 0
             status, k_end = K.propagate(
                 yy, ss, k0, th0, int(n_steps), bool(want_dW), YY, ee, bool(lyap), self._sysf,
@@ -643,7 +645,7 @@ class ExactPropagator:
             "events": int(counters[K.C_EVENTS]),
             "taylor_segments": int(counters[K.C_TAYLOR]),
             "zero_length_events": int(counters[K.C_ZERO]),
-            "state_builds": int(counters[K.C_BUILDS]),
+            "state_builds": builds + int(counters[K.C_BUILDS]),
             "subdivisions": int(counters[K.C_SPLITS]),
         }
         return dict(y=yy, s=ss, Y=YY, eta=ee, rec_z=rec_z, rec_s=rec_s, poi_z=poi_z,
