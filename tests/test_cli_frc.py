@@ -66,6 +66,9 @@ def test_frc_generic_system_finds_folds_and_jumps(tmp_path, config, capsys):
     assert any(s["kind"] == "grazing" for s in points["special_points"])
     assert (out / "frc.png").stat().st_size > 10_000
     assert (out / "frc.nc").exists()
+    # the stop is said in the user's frequency (the driver's parameter is W; here W = omega)
+    assert "stopped: branch 0: reached the end of the range, W = 2 (omega = 2)" in \
+        capsys.readouterr().out
 
 
 def test_frc_gear_pair_family_and_linear_overlay(tmp_path):

@@ -74,9 +74,10 @@ EXIT_INTERRUPTED = 130
 
 DESCRIPTION = """\
 Nonlinear dynamics of gear pairs with backlash: periodic steady states by the incremental
-harmonic balance method. Gear parameters are SI; the solver works in dimensionless form
-(tau = w0 t, frequencies in units of w0). Run 'geardyn COMMAND --help' for the units of each
-command."""
+harmonic balance method or by shooting on the exact piecewise-linear flow, time responses,
+bifurcation diagrams and two-parameter maps. Gear parameters are SI; the solver works in
+dimensionless form (tau = w0 t, frequencies in units of w0). Run 'geardyn COMMAND --help' for
+the units of each command."""
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -8,7 +8,7 @@ import math
 from geardyn.cli import common
 
 NAME = "simulate"
-HELP = "time response over P periods (Newmark or reference integration)"
+HELP = "time response over P periods (Newmark, exact or reference integration)"
 DESCRIPTION = """\
 Integrate the equations of motion over --periods P base periods T = 2 pi / W (after
 --transient P0 discarded periods) from tau = 0 and write to --out DIR:

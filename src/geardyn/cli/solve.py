@@ -7,7 +7,7 @@ import argparse
 from geardyn.cli import common
 
 NAME = "solve"
-HELP = "one periodic steady state at a frequency (harmonic balance)"
+HELP = "one periodic steady state at a frequency (harmonic balance or shooting)"
 DESCRIPTION = """\
 Solve for the periodic steady state at one frequency by the incremental harmonic balance
 method (--solver hb, default) or by shooting on the exact Poincare map of the event-driven

@@ -26,6 +26,7 @@ is discarded. Ctrl-C / SIGTERM during the study return the finished points with 
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -341,6 +342,23 @@ class FrequencyResponse(Outcome):
     def identity(self) -> dict[str, Any]:
         return study_identity(self.problem, self.options)
 
+    def _stop_text(self, reason: str) -> str:
+        """A stop reason in the user's parameter: the driver's ``lam`` is ``W`` on a
+        frequency curve, the parameter itself otherwise."""
+        m = re.search(r"reached lam = (\S+)$", reason)
+        if m is None:
+            return reason
+        try:
+            lam = float(m.group(1))
+        except ValueError:
+            return reason
+        if self.options.param == "omega":
+            text = f"reached the end of the range, W = {lam:.8g} (omega = " \
+                   f"{self.problem.frequency.omega(lam):.8g})"
+        else:
+            text = f"reached the end of the range, {self.options.param} = {lam:.8g}"
+        return reason[:m.start()] + text
+
     def summary(self) -> list[str]:
         """The lines ``geardyn frc`` prints."""
         o = self.options
@@ -350,7 +368,7 @@ class FrequencyResponse(Outcome):
                  f"computation" + (f" (resumed: {self.restored_points} saved points reused, "
                                    f"{self.computed_points} computed)"
                                    if self.restored_points else "")]
-        lines += [f"  stopped: {r}" for r in self.stop_reasons]
+        lines += [f"  stopped: {self._stop_text(r)}" for r in self.stop_reasons]
         lines += [f"  {n}" for c in self.curves for n in c.notes]
         for j in self.jumps:
             lines.append(f"  {j['kind']} at {o.param} = {j['at']:.6g}"
