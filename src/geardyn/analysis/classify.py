@@ -32,9 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from geardyn import jit
 from geardyn.analysis.poincare import AttractorRecord
 from geardyn.errors import require
 from geardyn.harmonic.solution import classify_impact
+
+jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 
 MOTIONS = ("periodic", "quasi-periodic", "chaotic")
 

@@ -178,6 +178,26 @@ def open_output(args: argparse.Namespace, command: str,
 COMMAND_START: list[float] = []
 
 
+#: what a terminal reads when the kernels compile (once per process)
+COMPILE_NOTICE = ("geardyn: compiling the numerical kernels (the first run on this machine "
+                  "takes up to half a minute; later runs load them from numba's cache)")
+
+
+def notice_compilation() -> None:
+    """Say :data:`COMPILE_NOTICE` on stderr when the first kernel of this process starts
+    to compile (nothing when every kernel loads from the cache)."""
+    import sys
+
+    from geardyn import jit
+
+    def tell(name: str, seconds: float | None) -> None:
+        if seconds is None:
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+            remove()
+
+    remove = jit.on_compilation(tell)
+
+
 def command_line(args: argparse.Namespace) -> str:
     """The shell-quoted ``geardyn ...`` command line of this run (provenance)."""
     import shlex
@@ -188,16 +208,20 @@ def command_line(args: argparse.Namespace) -> str:
 def timing(compute_s: float | None = None) -> dict[str, Any]:
     """``run.json``'s ``timing``: the wall time of the whole command so far
     (``command_s``, from the start of :func:`geardyn.cli.main.main`) and of its
-    computation (``compute_s``), with the machine and the kernel policy they ran with."""
+    computation (``compute_s``), the kernel compilation it paid in this process
+    (``compile_s``: 0 when every kernel loaded from numba's cache; a sweep's worker
+    processes compile on their own), with the machine and the kernel policy they ran with."""
     import os
     import platform
     import time
 
+    from geardyn import jit
     from geardyn.harmonic import kernels
 
     out: dict[str, Any] = {"command_s": (time.perf_counter() - COMMAND_START[-1]
                                          if COMMAND_START else None),
-                           "compute_s": compute_s}
+                           "compute_s": compute_s,
+                           "compile_s": round(jit.compiled_seconds(), 3)}
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as fh:

@@ -135,6 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from geardyn.cli import common
 
     common.COMMAND_START.append(time.perf_counter())
+    if sys.stderr.isatty():
+        common.notice_compilation()
     args_list = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     debug = "--debug" in args_list  # known even when parsing fails
     with warnings.catch_warnings(), _signals_interrupt():

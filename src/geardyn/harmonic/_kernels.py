@@ -17,6 +17,10 @@ import math
 import numpy as np
 from numba import njit
 
+from geardyn import jit
+
+jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
+
 TWO_PI = 2.0 * np.pi
 _EPS = float(np.finfo(float).eps)
 

@@ -41,6 +41,10 @@ import math
 import numpy as np
 from numba import njit
 
+from geardyn import jit
+
+jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
+
 #: numba fastmath flags of the run loop and its inlined pieces (as the Newmark kernels): only
 #: ``contract`` (a multiply and an add may fuse into one FMA, rounded once)
 FMA = {"contract"}

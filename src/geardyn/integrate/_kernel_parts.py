@@ -24,6 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from geardyn import jit
+
+jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
+
 #: numba fastmath flags of every Newmark kernel and piece: only ``contract`` (a multiply and an
 #: add may fuse into one FMA, rounded once); no reassociation, NaN and infinity semantics kept.
 #: With the sums of the step written as balanced trees this shortens the step's dependency

@@ -57,6 +57,7 @@ import math
 import numpy as np
 from numba import njit
 
+from geardyn import jit
 from geardyn.integrate._kernel_parts import (
     FMA,
     accel2,
@@ -72,6 +73,8 @@ from geardyn.integrate._kernel_parts import (
     solve_state,
     tangent_accel,
 )
+
+jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 
 STATUS_OK, STATUS_BLOWUP = 0, 1
 
