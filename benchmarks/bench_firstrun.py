@@ -8,12 +8,15 @@ folder: the first run compiles every numba kernel it calls (what a user's first 
 fresh clone pays), the second loads them from that cache. ``compile [s]`` is the difference
 of the two wall times: the compilation the first run paid. The issue's target: under 10 s of
 compilation for every command. Each command's own work is small (a few points, a few periods)
-so that the difference is the compilation. ``--quick``: four commands only.
+so that the difference is the compilation. ``run.json compile_s``: what the command's own
+process says it spent compiling (:mod:`geardyn.jit`; a sweep's worker processes compile on
+their own, so it is smaller there). ``--quick``: four commands only.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -59,10 +62,21 @@ def first_and_second(geardyn: list[str], args: list[str], root: Path) -> dict:
     env = {"NUMBA_CACHE_DIR": str(cache), "GEARDYN_FIGURE_WORKER": "0"}
     cmd = [*geardyn, *args, "--out", str(root / "out"), "--force"]
     cold, cold_cpu = run_once(cmd, env)
+    told = _told_compile(root / "out")
     warm, warm_cpu = run_once(cmd, env)
     files = sum(1 for _ in cache.rglob("*.nbi"))
     return {"cold_s": cold, "warm_s": warm, "compile_s": cold - warm, "cold_cpu_s": cold_cpu,
-            "warm_cpu_s": warm_cpu, "kernels_cached": files}
+            "warm_cpu_s": warm_cpu, "kernels_cached": files, "told_compile_s": told,
+            "told_warm_s": _told_compile(root / "out")}
+
+
+def _told_compile(out: Path) -> float | None:
+    """``timing.compile_s`` of the run's ``run.json`` (the command process's own compilation;
+    a sweep's workers compile on their own)."""
+    try:
+        return float(json.loads((out / "run.json").read_text())["timing"]["compile_s"])
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,11 +98,13 @@ def main(argv: list[str] | None = None) -> int:
                          "load_before": load0, "load_after": load_average(), **r})
     print("\n### First run (empty JIT cache) against the second (its cache)\n")
     print("| command | first run [s] | second run [s] | compile [s] | under 10 s | "
-          "kernels cached | load before / after |")
-    print("|---|---|---|---|---|---|---|")
+          "run.json compile_s (first / second) | kernels cached | load before / after |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
+        told = " / ".join("-" if v is None else f"{v:.1f}"
+                          for v in (r["told_compile_s"], r["told_warm_s"]))
         print(f"| {r['name']} | {r['cold_s']:.1f} | {r['warm_s']:.1f} | {r['compile_s']:.1f} "
-              f"| {'yes' if r['compile_s'] < 10 else 'no'} | {r['kernels_cached']} | "
+              f"| {'yes' if r['compile_s'] < 10 else 'no'} | {told} | {r['kernels_cached']} | "
               f"{r['load_before']:.2f} / {r['load_after']:.2f} |")
     for r in rows:
         print(f"- {r['name']}: `{r['command']}`")
