@@ -55,9 +55,11 @@ def test_a_failing_callback_is_dropped_and_the_kernel_still_compiles():
         remove()
 
 
-def test_the_console_notice_is_said_once(capsys):
+def test_the_console_notice_is_said_once(capsys, monkeypatch):
     jit.watch()
+    monkeypatch.setattr(common, "_NOTICE", [])
     common.notice_compilation()
+    common.notice_compilation()  # a second command in the same process: still one notice
     _fresh_kernel()(1.0, 0.0)
     _fresh_kernel()(2.0, 0.0)
     err = capsys.readouterr().err

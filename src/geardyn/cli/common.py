@@ -183,6 +183,10 @@ COMPILE_NOTICE = ("geardyn: compiling the numerical kernels (the first run on th
                   "takes up to half a minute; later runs load them from numba's cache)")
 
 
+#: the pending notice's remover (one notice per process, however many commands it runs)
+_NOTICE: list = []
+
+
 def notice_compilation() -> None:
     """Say :data:`COMPILE_NOTICE` on stderr when the first kernel of this process starts
     to compile (nothing when every kernel loads from the cache)."""
@@ -190,12 +194,15 @@ def notice_compilation() -> None:
 
     from geardyn import jit
 
+    if _NOTICE:
+        return
+
     def tell(name: str, seconds: float | None) -> None:
         if seconds is None:
             print(COMPILE_NOTICE, file=sys.stderr, flush=True)
-            remove()
+            _NOTICE[0]()
 
-    remove = jit.on_compilation(tell)
+    _NOTICE.append(jit.on_compilation(tell))
 
 
 def command_line(args: argparse.Namespace) -> str:
