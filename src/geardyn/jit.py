@@ -1,5 +1,5 @@
 """Compilation notices. The numba kernels compile on their first call on a machine (a fresh
-clone, an empty ``NUMBA_CACHE_DIR``: 5 to 25 s for a command) and load from numba's on-disk
+clone, an empty ``NUMBA_CACHE_DIR``: 2 to 30 s for a command) and load from numba's on-disk
 cache afterwards. A program that wants to say so (the console commands do, on a terminal)
 registers a callback with :func:`on_compilation`. The modules that compile kernels call
 :func:`watch` after they import numba, so nothing here imports numba: a command that never
