@@ -384,6 +384,25 @@ def test_every_stage_calls_the_study_its_command_line_names(settings):
             assert args.jobs == c.get("jobs")
 
 
+def test_the_kernels_are_compiled_or_loaded_on_both_cores_before_the_stages(paper_dir):
+    """Both parts ran in the pool before the first stage (two lanes on this 2-core machine),
+    and each reports its wall time and the compilation it paid (0 when loaded)."""
+    from geardyn.paper.warm import PARTS
+    from geardyn.sweeps.executor import cpu_count
+
+    out, _ = paper_dir
+    state = json.loads((out / "paper.json").read_text())
+    if cpu_count() < 2:
+        assert "kernels" not in state
+        return
+    rec = state["kernels"]
+    assert set(rec["parts"]) == set(PARTS)
+    assert all("error" not in p and p["seconds"] >= p["compile_s"] >= 0.0
+               for p in rec["parts"].values())
+    assert rec["seconds"] > 0.0
+    assert rec["compile_s"] == pytest.approx(sum(p["compile_s"] for p in rec["parts"].values()))
+
+
 def test_timing_runs_first_and_the_serial_stages_queue_beside_the_parallel_ones(paper_dir):
     from geardyn.paper.run import execution_order, runs_beside
 

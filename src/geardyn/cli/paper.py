@@ -31,9 +31,10 @@ Run every computation behind the seed's results and write to --out DIR:
                                 table with verdicts decided by stated rules, the timing,
                                 every figure (report.html embeds them: no network needed)
   paper.json, logs/             the state of every stage, each stage's console output
-Order: the timing stage first, alone (it measures); then, with two or more jobs, the
-serial stages (compare, frc, and the maps that trace fold curves) one after another in a
-side process while the others (bifurcation, regime charts, sweep) run on the worker pool.
+Order: with two or more jobs, first the kernels of every stage, compiled (first run on a
+machine) or loaded on both cores; the timing stage, alone (it measures); then the serial
+stages (compare, frc, and the maps that trace fold curves) one after another in a side
+process while the others (bifurcation, regime charts, sweep) run on the worker pool.
 Each sub-folder is an ordinary geardyn run folder (CSV, netCDF, config.toml, run.json)
 that 'geardyn plot' can redraw. Units: omega = w1/w0 (dimensionless), c0, e0, f0
 dimensionless, amplitudes of q = x1 - x2 dimensionless, times in seconds. Progress is

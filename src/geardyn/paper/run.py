@@ -345,6 +345,34 @@ def execution_order(plan: list[Stage]) -> list[int]:
     return sorted(range(len(plan)), key=rank)
 
 
+def _warm_kernels(pool: Any, echo: Callable[[str], None]) -> dict[str, Any]:
+    """The kernels of every stage compiled (or loaded) before the first one, on both cores
+    (:mod:`geardyn.paper.warm`). A part that fails is reported and left to its stages, which
+    meet the same error and say it in their own records."""
+    from geardyn.paper.warm import PARTS, warm
+
+    t = time.perf_counter()
+    futures = {pool.submit(warm, part): part for part in PARTS}
+    parts: dict[str, Any] = {}
+    try:
+        for f, part in futures.items():
+            try:
+                parts[part] = pool.result(f)
+            except Exception as exc:  # noqa: BLE001 - reported; the stages will say more
+                parts[part] = {"error": f"{type(exc).__name__}: {exc}"}
+    except BaseException:  # Ctrl-C or SIGTERM: stop the workers now, not after the parts
+        pool.abort()
+        raise
+    compiled = sum(p.get("compile_s", 0.0) for p in parts.values())
+    rec = {"seconds": time.perf_counter() - t, "compile_s": compiled, "parts": parts}
+    what = (f"compiled on {len(PARTS)} cores ({compiled:.1f} s of compilation)" if compiled
+            else "loaded from numba's cache")
+    failed = [p for p, r in parts.items() if "error" in r]
+    echo(f"kernels: {what} in {rec['seconds']:.1f} s"
+         + (f"; failed: {', '.join(failed)} (left to the stages)" if failed else ""))
+    return rec
+
+
 def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
               echo: Callable[[str], None] = print,
               command_line: str = "geardyn paper") -> dict[str, Any]:
@@ -354,7 +382,9 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
     anyway, and then its kernels are the faster ones at any harmonic count. With two or more
     jobs the serial stages (:func:`runs_beside`) run in a side worker process, one after
     another, while this process runs the parallel stages on the shared pool; the timing stage
-    runs first, alone. Every stage writes only its own folder, so the order changes no result."""
+    runs first, alone, after the kernels of every stage are compiled (on a first run) or
+    loaded on both cores (:mod:`geardyn.paper.warm`). Every stage writes only its own
+    folder, so the order changes no result."""
     from geardyn.harmonic import kernels
     from geardyn.io.store import write_json
     from geardyn.paper.build import write_report
@@ -394,6 +424,8 @@ def run_paper(root: Path, settings: PaperSettings, *, force: bool = False,
 
     ok = False
     try:
+        if two_lanes:
+            state["kernels"] = _warm_kernels(pool.get(), echo)
         for i in execution_order(plan):
             stage = plan[i]
             if two_lanes and runs_beside(stage):
