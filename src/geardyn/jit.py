@@ -19,7 +19,7 @@ from collections.abc import Callable
 _callbacks: list[Callable[[str, float | None], None]] = []
 _listener = None
 #: wall seconds of the outermost compilations of this process so far
-_compiled = {"seconds": 0.0, "count": 0}
+_compiled = {"seconds": 0.0}
 
 
 def on_compilation(callback: Callable[[str, float | None], None]) -> Callable[[], None]:
@@ -75,7 +75,6 @@ def watch() -> None:
             if self.depth == 0:
                 seconds = time.perf_counter() - self.start
                 _compiled["seconds"] += seconds
-                _compiled["count"] += 1
                 _tell(self.name, seconds)
 
     _listener = _Outermost()

@@ -18,10 +18,6 @@ from __future__ import annotations
 
 import time
 
-#: the two halves of the compilation (exact integrator and shooting; harmonic balance, Floquet
-#: and Newmark), each for one worker process
-PARTS = ("exact", "harmonic")
-
 
 def _exact() -> None:
     from geardyn.analysis.poincare import RecordSettings
@@ -51,6 +47,11 @@ def _harmonic() -> None:
     comparison("paper", 0.3)
 
 
+#: the two halves of the compilation (exact integrator and shooting; harmonic balance, Floquet
+#: and Newmark), each for one worker process
+PARTS = {"exact": _exact, "harmonic": _harmonic}
+
+
 def warm(part: str) -> dict[str, float]:
     """Run ``part`` (one of :data:`PARTS`) on the compiled kernels: its wall seconds and the
     seconds numba spent compiling in it (0 when every kernel loaded from the cache)."""
@@ -60,7 +61,7 @@ def warm(part: str) -> dict[str, float]:
     t = time.perf_counter()
     c0 = jit.compiled_seconds()
     with kernels.using("numba"):
-        {"exact": _exact, "harmonic": _harmonic}[part]()
+        PARTS[part]()
     return {"seconds": time.perf_counter() - t, "compile_s": jit.compiled_seconds() - c0}
 
 
