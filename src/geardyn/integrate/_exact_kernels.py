@@ -483,23 +483,29 @@ def first_root(a, deg, m, strip, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
     if a[j0] < -m:
         return 0.0
     dq = deg - j0
-    # cheap exclusion first: q(t) >= a_0 + min(0, a_1) - sum_{k>=2} |a_k| on [0, 1]
+    # cheap exclusion first: q(t) >= a_0 + min(0, a_1) - sum_{k>=2} |a_k| on [0, 1];
+    # cheap certificate of the common transversal crossing: q(1) < -m and q' < 0 on [0, 1]
+    # (q'(t) <= a_1 + max(0, 2 a_2) + sum_{k>=3} k |a_k|): exactly one root, polish it.
+    # The three sums in one pass (three dependent chains in flight, not one after another),
+    # each in its own order as alone
     low = a[j0] + min(0.0, a[j0 + 1]) if dq >= 1 else a[j0]
-    for k in range(2, dq + 1):
-        low -= abs(a[j0 + k])
+    q1 = a[j0] + a[j0 + 1] if dq >= 1 else a[j0]
+    dhi = 0.0
+    if dq >= 1:
+        dhi = a[j0 + 1] + (max(0.0, 2.0 * a[j0 + 2]) if dq >= 2 else 0.0)
+    if dq >= 2:
+        ak = a[j0 + 2]
+        low -= abs(ak)
+        q1 += ak
+    for k in range(3, dq + 1):
+        ak = a[j0 + k]
+        low -= abs(ak)
+        q1 += ak
+        dhi += k * abs(ak)
     if low >= -m:
         return -1.0
-    # cheap certificate of the common transversal crossing: q(1) < -m and q' < 0 on [0, 1]
-    # (q'(t) <= a_1 + max(0, 2 a_2) + sum_{k>=3} k |a_k|): exactly one root, polish it
-    q1 = 0.0
-    for k in range(dq + 1):
-        q1 += a[j0 + k]
-    if q1 < -m and dq >= 1:
-        dhi = a[j0 + 1] + (max(0.0, 2.0 * a[j0 + 2]) if dq >= 2 else 0.0)
-        for k in range(3, dq + 1):
-            dhi += k * abs(a[j0 + k])
-        if dhi < 0.0:
-            return _polish(a, j0, dq, 0.0, 1.0, a[j0], q1)
+    if q1 < -m and dq >= 1 and dhi < 0.0:
+        return _polish(a, j0, dq, 0.0, 1.0, a[j0], q1)
     return _bernstein_root(a, j0, dq, m, binom, stk, lo_s, hi_s, tmp_l, tmp_r, counters)
 
 
@@ -647,7 +653,16 @@ def _taylor_vectors(M, slot, P, n2, x, nx, V):
     L = (P + 1) * n2
     for m in range(L):
         V[m] = 0.0
-    for j in range(nx):
+    # two columns per pass over V: half the loads and stores of V, the same sums in the same
+    # order (so the same bits)
+    j = 0
+    while j + 2 <= nx:
+        xj = x[j]
+        xj1 = x[j + 1]
+        for m in range(L):
+            V[m] = V[m] + M[slot, j, m] * xj + M[slot, j + 1, m] * xj1
+        j += 2
+    if j < nx:
         xj = x[j]
         for m in range(L):
             V[m] += M[slot, j, m] * xj
@@ -655,12 +670,34 @@ def _taylor_vectors(M, slot, P, n2, x, nx, V):
 
 @njit(cache=True, fastmath=FMA)
 def _horner_vectors(V, P, n2, r, out):
-    """``out[i] = sum_{k <= P} r^k V[k n2 + i]``."""
-    for i in range(n2):
+    """``out[i] = sum_{k <= P} r^k V[k n2 + i]``.
+
+    Four Horner chains at a time: one chain is a dependent multiply-add per degree (its
+    latency, not the arithmetic, is the cost), four in flight take the time of one. Each
+    ``out[i]`` is the same chain as alone (the same bits)."""
+    i = 0
+    while i + 4 <= n2:
+        a0 = V[P * n2 + i]
+        a1 = V[P * n2 + i + 1]
+        a2 = V[P * n2 + i + 2]
+        a3 = V[P * n2 + i + 3]
+        for kk in range(P - 1, -1, -1):
+            b = kk * n2 + i
+            a0 = a0 * r + V[b]
+            a1 = a1 * r + V[b + 1]
+            a2 = a2 * r + V[b + 2]
+            a3 = a3 * r + V[b + 3]
+        out[i] = a0
+        out[i + 1] = a1
+        out[i + 2] = a2
+        out[i + 3] = a3
+        i += 4
+    while i < n2:
         acc = V[P * n2 + i]
         for kk in range(P - 1, -1, -1):
             acc = acc * r + V[kk * n2 + i]
         out[i] = acc
+        i += 1
 
 
 @njit(cache=True)
@@ -940,6 +977,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
     q = Y.shape[1]
     Pm = PMAX + 1
     bk = np.empty(Pm)
+    pw = np.empty(Pm)
     acoef = np.empty(Pm)
     stk = np.empty((2 * MAX_DEPTH + 4, Pm))
     lo_s = np.empty(2 * MAX_DEPTH + 4)
@@ -1015,11 +1053,32 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
         full = False
         ny1 = 0.0
         if not need:
-            for i in range(n2):
+            # z <- Phi z + Fk[k], four rows at a time: a row is a chain of dependent
+            # multiply-adds, four in flight cost the latency of one (each row's sum in the
+            # same order as alone: the same bits)
+            i = 0
+            while i + 4 <= n2:
+                a0 = Fk[slot, kc, i]
+                a1 = Fk[slot, kc, i + 1]
+                a2 = Fk[slot, kc, i + 2]
+                a3 = Fk[slot, kc, i + 3]
+                for j in range(n2):
+                    yj = y[j]
+                    a0 += Ez[slot, i, j] * yj
+                    a1 += Ez[slot, i + 1, j] * yj
+                    a2 += Ez[slot, i + 2, j] * yj
+                    a3 += Ez[slot, i + 3, j] * yj
+                zn[i] = a0
+                zn[i + 1] = a1
+                zn[i + 2] = a2
+                zn[i + 3] = a3
+                i += 4
+            while i < n2:
                 acc = Fk[slot, kc, i]
                 for j in range(n2):
                     acc += Ez[slot, i, j] * y[j]
                 zn[i] = acc
+                i += 1
             have = True
             full = True
             if test:
@@ -1070,19 +1129,31 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 t_best = 2.0
                 e_best = -1
                 new_best = 0
+                # the powers rw^k first, apart from the sums below: the chain of products
+                # then runs alongside them (the same products in the same order)
+                f = rw
+                for kk in range(1, P + 1):
+                    pw[kk] = f
+                    f *= rw
                 for e in range(ne):
                     if nonlin[e] == 0:
                         continue
                     for kk in range(P + 1):
                         bk[kk] = 0.0
-                    for j in range(N):
+                    j = 0
+                    while j + 2 <= N:  # two columns per pass (as _taylor_vectors)
+                        yj = y[j]
+                        yj1 = y[j + 1]
+                        for kk in range(P + 1):
+                            bk[kk] = (bk[kk] + Rk[slot, e, j, kk] * yj
+                                      + Rk[slot, e, j + 1, kk] * yj1)
+                        j += 2
+                    if j < N:
                         yj = y[j]
                         for kk in range(P + 1):
                             bk[kk] += Rk[slot, e, j, kk] * yj
-                    f = rw
                     for kk in range(1, P + 1):
-                        bk[kk] *= f
-                        f *= rw
+                        bk[kk] *= pw[kk]
                     b = gap[e]
                     m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
                     se = s[e]
@@ -1137,12 +1208,30 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                     for i in range(n2):
                         Y[i, 0] = eb[i]
                 elif q > 1:
-                    for j in range(n2):
-                        for i in range(n2):
+                    for j in range(n2):  # Horner chains four at a time (_horner_vectors)
+                        i = 0
+                        while i + 4 <= n2:
+                            a0 = Mz[slot, j, P * n2 + i]
+                            a1 = Mz[slot, j, P * n2 + i + 1]
+                            a2 = Mz[slot, j, P * n2 + i + 2]
+                            a3 = Mz[slot, j, P * n2 + i + 3]
+                            for kk in range(P - 1, -1, -1):
+                                b = kk * n2 + i
+                                a0 = a0 * r + Mz[slot, j, b]
+                                a1 = a1 * r + Mz[slot, j, b + 1]
+                                a2 = a2 * r + Mz[slot, j, b + 2]
+                                a3 = a3 * r + Mz[slot, j, b + 3]
+                            Cq[i, j] = a0
+                            Cq[i + 1, j] = a1
+                            Cq[i + 2, j] = a2
+                            Cq[i + 3, j] = a3
+                            i += 4
+                        while i < n2:
                             acc = Mz[slot, j, P * n2 + i]
                             for kk in range(P - 1, -1, -1):
                                 acc = acc * r + Mz[slot, j, kk * n2 + i]
                             Cq[i, j] = acc
+                            i += 1
                     for i in range(n2):
                         for c in range(q):
                             acc = 0.0
