@@ -95,6 +95,8 @@ def test_gear_pair_sweep_of_a_named_parameter(tmp_path):
     (["--param", "omega", "--from", "0.4", "--to", "0.5", "--steps", "2", "--record", "2"],
      "--record"),
     (["--param", "omega", "--from", "0.4", "--to", "0.5", "--steps", "x"], "integer"),
+    (["--param", "omega", "--from", "0.4", "--to", "0.5", "--steps", "2", "--settle-tol",
+      "1e-3"], "--settle-tol: must be a number in [0, 1e-6]"),
 ])
 def test_bad_input_exits_2_with_one_line(config, tmp_path, capsys, argv, message):
     out = tmp_path / "bad"

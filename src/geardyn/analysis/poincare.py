@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -58,6 +59,13 @@ from geardyn.model.system import System
 #: Newmark steps in the period of the fastest time scale when recording an attractor (module
 #: docstring: measured accuracy of this choice)
 RECORD_STEPS_PER_FASTEST_PERIOD = 400
+#: a settled transient (:class:`RecordSettings`): the largest period tested, in base periods,
+#: and the consecutive returns that must agree
+SETTLE_MAX_PERIOD = 16
+SETTLE_RETURNS = 3
+#: base periods of the transient's first chunk between two tests, and of its largest (the
+#: chunks double: a transient that never settles costs a few more compiled calls, about 1 %)
+SETTLE_CHUNKS = (8, 64)
 
 
 def _int(value: object, name: str, lo: int) -> int:
@@ -77,6 +85,15 @@ class RecordSettings:
     ``lyapunov_warmup``: periods at the end of the transient over which the tangent vector
     aligns with the leading direction before its growth is averaged (taken from the transient,
     so the work does not grow).
+
+    ``settle_tol``: the transient ends early once it has settled: its Poincare points repeat
+    with a period ``n <= SETTLE_MAX_PERIOD`` to ``settle_tol`` of their size
+    (``|P_j - P_(j-n)|_inf <= settle_tol max |P|``) on ``SETTLE_RETURNS`` consecutive returns
+    (:func:`settled_period`). The orbit is then ``nT``-periodic to round-off and the periods
+    left would change nothing but the time; the window starts from the settled point of the
+    same phase as the transient's last (``transient - j`` a multiple of ``n``). A strongly
+    damped pair settles in a few periods (the seed pair at ``omega = 0.3``: in 1 to 3 of
+    300), a chaotic or quasi-periodic motion never. ``0`` integrates every transient period.
     """
 
     transient: int = 300
@@ -85,6 +102,7 @@ class RecordSettings:
     samples_per_period: int | None = None
     lyapunov: bool = True
     lyapunov_warmup: int = 10
+    settle_tol: float = 1e-12
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "transient", _int(self.transient, "transient", 0))
@@ -98,9 +116,61 @@ class RecordSettings:
             object.__setattr__(self, "samples_per_period",
                                _int(self.samples_per_period, "samples_per_period", 4))
         require(isinstance(self.lyapunov, bool), "lyapunov", "true or false", self.lyapunov)
+        tol = self.settle_tol
+        require(isinstance(tol, int | float) and not isinstance(tol, bool)
+                and math.isfinite(tol) and 0.0 <= tol <= 1e-6, "settle_tol",
+                "a number in [0, 1e-6] (0: the full transient)", tol)
+        object.__setattr__(self, "settle_tol", float(tol))
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def settled_period(points: np.ndarray, tol: float, max_period: int = SETTLE_MAX_PERIOD) -> int:
+    """The smallest ``n <= max_period`` with ``|P_j - P_(j-n)|_inf <= tol max |P|`` for the
+    last :data:`SETTLE_RETURNS` points ``P_j`` of ``points`` (states as columns, one per base
+    period; ``max |P|`` over the points compared), else 0."""
+    P = np.asarray(points, dtype=float)
+    k = P.shape[1]
+    r = SETTLE_RETURNS
+    for n in range(1, max_period + 1):
+        if k < n + r:
+            break
+        a, b = P[:, k - r:], P[:, k - r - n:k - n]
+        scale = max(float(np.abs(a).max()), float(np.abs(b).max()), 1e-300)
+        if float(np.abs(a - b).max()) <= tol * scale:
+            return n
+    return 0
+
+
+def settle(step: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]], z: np.ndarray,
+           n_periods: int, tol: float) -> tuple[np.ndarray, int, int]:
+    """The transient: ``n_periods`` base periods from the state ``z`` by ``step(z, k) ->
+    (points, z_end)`` (``points``: the ``k`` states after each period, as columns), in
+    chunks of :data:`SETTLE_CHUNKS`, ended early once settled (:class:`RecordSettings`).
+
+    Returns the state that stands for the one after ``n_periods`` periods, the periods
+    integrated and the period it settled on (0: not settled, every period integrated)."""
+    if n_periods <= 0:
+        return z, 0, 0
+    if tol <= 0.0:
+        _, z = step(z, n_periods)
+        return z, n_periods, 0
+    keep = 2 * SETTLE_MAX_PERIOD + SETTLE_RETURNS + 1
+    hist = z.reshape(-1, 1)
+    done, chunk = 0, SETTLE_CHUNKS[0]
+    while done < n_periods:
+        k = min(chunk, n_periods - done)
+        points, z = step(z, k)
+        done += k
+        hist = np.concatenate([hist, points], axis=1)[:, -keep:]
+        if done < n_periods:
+            n = settled_period(hist, tol)
+            if n:
+                back = (done - n_periods) % n  # the point of the same phase as period n_periods
+                return hist[:, hist.shape[1] - 1 - back].copy(), done, n
+        chunk = min(2 * chunk, SETTLE_CHUNKS[1])
+    return z, done, 0
 
 
 def default_samples(system: System) -> int:
@@ -194,9 +264,13 @@ def record_attractor(
     options: NewmarkOptions | None = None,
 ) -> AttractorRecord:
     """Integrate ``settings.transient`` base periods from ``(x0, v0)`` at ``tau = 0`` (default:
-    the static equilibrium at rest), then record ``settings.record`` periods.
+    the static equilibrium at rest; ended early once settled, :class:`RecordSettings`), then
+    record ``settings.record`` periods. ``stats["transient_periods"]`` gives the transient
+    periods integrated, ``stats["settled_period"]`` the period it settled on (0: not settled).
 
-    The transient runs in the plain compiled Newmark kernel; the window (and the last
+    The transient runs in the plain compiled Newmark kernel, in chunks while it tests whether
+    it has settled (each restarts from its Poincare state: the pieces agree with one run to
+    rounding, and exactly with ``settle_tol = 0``); the window (and the last
     ``lyapunov_warmup`` transient periods) in the tangent kernel, which follows the same
     trajectory (to rounding: it restarts from the Poincare state, recomputing the acceleration
     from equilibrium). Raises :class:`~geardyn.errors.IntegrationError` on blow-up.
@@ -213,18 +287,25 @@ def record_attractor(
     prepared = prepare(system, omega, opts)
     warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
     plain = settings.transient - warm
-    steps = 0
-    wall = 0.0
-    if plain > 0:
-        raw = run_newmark(system, omega, plain, x, v, RecordPlan(0, 1, 0), opts, prepared)
-        x, v = raw.x_poincare[:, -1].copy(), raw.v_poincare[:, -1].copy()
-        steps += raw.steps
-        wall += raw.wall_time
+    tally = {"steps": 0, "wall": 0.0}
+
+    def step(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        raw = run_newmark(system, omega, k, z[:n], z[n:], RecordPlan(0, 1, 0), opts, prepared)
+        tally["steps"] += raw.steps
+        tally["wall"] += raw.wall_time
+        pts = np.concatenate([raw.x_poincare[:, 1:], raw.v_poincare[:, 1:]])
+        return pts, pts[:, -1].copy()
+
+    z, ran, settled = settle(step, np.concatenate([x, v]), plain, settings.settle_tol)
+    x, v = z[:n].copy(), z[n:].copy()
+    steps, wall = tally["steps"], tally["wall"]
     qvec = sample_coordinate(system)
     run = run_tangent(system, omega, settings.record, x, v, samples_per_period=m, n_warm=warm,
                       tangent=settings.lyapunov, options=opts, prepared=prepared, qvec=qvec)
     stats = dict(run.stats)
     stats["qvec"] = qvec.tolist()
+    stats["transient_periods"] = ran + warm
+    stats["settled_period"] = settled
     return AttractorRecord(
         W=float(omega), period=run.period, x_poincare=run.x_poincare,
         v_poincare=run.v_poincare, q=run.q, dq=run.dq, u_min=run.u_min, u_max=run.u_max,
@@ -247,7 +328,8 @@ def record_attractor_exact(
     """:func:`record_attractor` with the exact event-driven integrator
     (:class:`geardyn.integrate.exact.ExactPropagator`; time-invariant element stiffness).
 
-    The transient is one compiled run of the exact flow; the window (after the
+    The transient runs the exact flow in chunks that carry the contact state (the same bits
+    as one run) and end it once settled; the window (after the
     ``lyapunov_warmup`` periods of the tangent) another, with the tangent of the exact flow
     (the homogeneous block of the same exponentials: no saltation) renormalised once per base
     period for the largest Lyapunov exponent, and the state recorded at every point of the
@@ -272,14 +354,20 @@ def record_attractor_exact(
     nsp = prop.steps_per_period
     warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
     plain = settings.transient - warm
-    z = np.concatenate([x, v])
-    steps = 0
-    if plain > 0:
-        t = prop.trajectory(z, plain, monodromy=False, events=False)
-        z, steps = t.z_end, t.stats["grid_steps"]
+    n2 = 2 * n
+    tally = {"steps": 0, "s": None}
+
+    def step(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        # the contact state is carried from chunk to chunk, so the pieces are one run
+        r = prop._run(z, 0.0, k * nsp, s0=tally["s"], n_poi=k + 1, store_events=False)
+        tally["steps"] += r["stats"]["grid_steps"]
+        tally["s"] = r["s"]
+        return r["poi_z"][:, 1:], r["y"][:n2].copy()
+
+    z, ran, settled = settle(step, np.concatenate([x, v]), plain, settings.settle_tol)
+    steps = tally["steps"]
     R = settings.record
     total = warm + R
-    n2 = 2 * n
     d = np.ones(n2) / np.sqrt(n2)
     r = prop._run(z, 0.0, total * nsp, tangent=d[:, None] if settings.lyapunov else None,
                   lyap=settings.lyapunov, rec=(warm * nsp, 1, R * nsp + 1), n_poi=total + 1,
@@ -301,6 +389,8 @@ def record_attractor_exact(
     stats = dict(r["stats"])
     stats["qvec"] = qvec.tolist()
     stats["integrator"] = "exact"
+    stats["transient_periods"] = ran + warm
+    stats["settled_period"] = settled
     poi = r["poi_z"][:, warm:]
     return AttractorRecord(
         W=float(omega), period=prop.period, x_poincare=poi[:n].copy(), v_poincare=poi[n:].copy(),
@@ -343,6 +433,7 @@ def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: 
     return np.array(lo), np.array(hi)
 
 
-__all__ = ["RECORD_STEPS_PER_FASTEST_PERIOD", "AttractorRecord", "RecordSettings",
-           "default_record_steps", "default_samples", "record_attractor",
-           "record_attractor_exact", "steps_and_samples"]
+__all__ = ["RECORD_STEPS_PER_FASTEST_PERIOD", "SETTLE_CHUNKS", "SETTLE_MAX_PERIOD",
+           "SETTLE_RETURNS", "AttractorRecord", "RecordSettings", "default_record_steps",
+           "default_samples", "record_attractor", "record_attractor_exact", "settle",
+           "settled_period", "steps_and_samples"]

@@ -47,7 +47,13 @@ EPILOG = common.parameter_help()
 def add_record_options(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("integration and classification")
     g.add_argument("--transient", metavar="P", type=common.positive_int, default=300,
-                   help="base periods integrated and discarded per point (default 300)")
+                   help="base periods integrated and discarded per point (default 300; ends "
+                   "early once the motion is periodic to --settle-tol)")
+    g.add_argument("--settle-tol", metavar="TOL", type=float, default=1e-12,
+                   help="end a transient early once its Poincare points repeat with a period "
+                   "n <= 16 to TOL of their size on 3 returns in a row: periodic to "
+                   "round-off, the periods left change nothing (default 1e-12; 0: every "
+                   "transient period)")
     g.add_argument("--record", metavar="P", type=common.positive_int, default=100,
                    help="base periods recorded per point: one Poincare point each "
                    "(default 100, at least 4)")
@@ -91,13 +97,18 @@ def add_executor_options(parser: argparse.ArgumentParser) -> None:
 
 def record_settings(args: argparse.Namespace) -> Any:
     from geardyn.analysis.poincare import RecordSettings
+    from geardyn.errors import ConfigError
 
     if args.record < 4:
         raise common.UsageError(f"--record: must be an integer >= 4 (got {args.record})")
-    return RecordSettings(transient=args.transient, record=args.record,
-                          steps_per_period=args.steps_per_period,
-                          samples_per_period=args.samples_per_period,
-                          lyapunov=not args.no_lyapunov)
+    try:
+        return RecordSettings(transient=args.transient, record=args.record,
+                              steps_per_period=args.steps_per_period,
+                              samples_per_period=args.samples_per_period,
+                              lyapunov=not args.no_lyapunov, settle_tol=args.settle_tol)
+    except ConfigError as exc:  # the library's rule, under the option's name
+        field, _, rule = str(exc).partition(":")
+        raise common.UsageError(f"--{field.replace('_', '-')}:{rule}") from None
 
 
 def classify_options(args: argparse.Namespace) -> Any:
