@@ -1,21 +1,27 @@
 """Bifurcation-sweep throughput: integrated base periods per second per core, and scaling.
 
 Usage: ``python benchmarks/bench_bifurcation.py [--values N] [--scaling-values N]
-[--omega W] [--jobs J] [--steps-per-period N] [--quick] [--json]``
+[--omega W] [--jobs J] [--steps-per-period N] [--integrator exact|newmark] [--no-target]
+[--quick] [--json]``
 
 Case: the seed pair ``GearPair()`` (Table 1, torque fluctuation on: the base is the rotation,
 the mesh its 20th harmonic; 9 984 Newmark steps per base period at ``omega = 0.3``, the
 recording default of 400 steps per fastest period, see ``geardyn.analysis.poincare`` for its
-measured accuracy),
+measured accuracy; the exact integrator's grid follows the flow),
 a ``fresh`` sweep of ``c0`` over [0.1, 3] with 300 transient + 100 recorded base periods per
 value, the Lyapunov exponent on (tangent dynamics over the recorded periods), every chunk saved
-to a temporary folder as the CLI does. Rows:
+to a temporary folder as the CLI does. Rows (``--integrator``, default newmark, every period
+integrated: ``settle_tol = 0``):
 
 * ``1 worker, this process``: the serial executor (no pool) on ``--scaling-values`` values;
 * ``1 worker`` / ``2 workers``: the local process pool on the same values (start-up of the
-  pool included), for the scaling;
-* ``target``: ``--values`` (400) values on ``--jobs`` workers (default: every core), the case
-  the issue sets (``400 values x (300 + 100) periods``, aim ~20 s on 2 cores).
+  pool included), for the scaling.
+
+The target side by side (unless ``--no-target``): ``--values`` (400) values on ``--jobs``
+workers (default: every core), the case of issue 11 (``400 values x (300 + 100) periods``,
+exact under 3 s and at least 4x faster than Newmark), for both integrators in one pool, with
+the default transient rule (a settled transient ends early, ``RecordSettings.settle_tol``) and
+with every period integrated; the base periods each actually integrated are counted.
 
 Throughput is base periods integrated (transient included) per wall-clock second, and per
 core; every row is the median of ``--repeats`` runs (3), with the fastest in brackets, and the
@@ -47,11 +53,12 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import emit_json, header, load_average  # noqa: E402
 
 
-def plan_for(n_values: int, omega: float, settings: RecordSettings) -> SweepPlan:
+def plan_for(n_values: int, omega: float, settings: RecordSettings,
+             integrator: str = "newmark") -> SweepPlan:
     """A fresh ``c0`` sweep over [0.1, 3] of ``GearPair()`` at ``omega``."""
     spec = parameter(GearPair(), "c0", omega)
     return SweepPlan(spec, tuple(np.linspace(0.1, 3.0, n_values)), mode="fresh",
-                     settings=settings)
+                     settings=settings, integrator=integrator)
 
 
 def _cpu_seconds(pids: list[int] | None) -> float:
@@ -82,7 +89,8 @@ def timed(plan: SweepPlan, executor, pids: list[int] | None = None) -> tuple[flo
         res = run_sweep(plan, executor=executor, store=ChunkStore(d, f"{id(plan):064x}"))
         wall = time.perf_counter() - t0
         cpu = _cpu_seconds(pids) - c0
-    return wall, sum(p.steps for p in res.points), cpu
+    periods = sum(p.steps / p.steps_per_period for p in res.points)
+    return wall, sum(p.steps for p in res.points), cpu, periods
 
 
 def _repeat(plan: SweepPlan, executor, repeats: int, pids: list[int] | None) -> dict:
@@ -90,47 +98,65 @@ def _repeat(plan: SweepPlan, executor, repeats: int, pids: list[int] | None) -> 
     walls = sorted(r[0] for r in runs)
     med = statistics.median(walls)
     return {"wall_s": med, "wall_min_s": walls[0], "walls_s": [r[0] for r in runs],
-            "steps": runs[0][1], "cpu_s": statistics.median(r[2] for r in runs)}
+            "steps": runs[0][1], "cpu_s": statistics.median(r[2] for r in runs),
+            "periods_integrated": runs[0][3]}
 
 
 def run(quick: bool = False, values: int = 400, scaling_values: int = 40, omega: float = 0.3,
         jobs: int | None = None, steps_per_period: int | None = None,
-        repeats: int | None = None) -> dict:
+        repeats: int | None = None, integrator: str = "newmark",
+        side_by_side: bool = True) -> dict:
     if quick:
         values, scaling_values = 40, 8
     repeats = repeats or (1 if quick else 3)
     jobs = jobs or cpu_count()
-    settings = RecordSettings(transient=300, record=100, steps_per_period=steps_per_period)
+    # the throughput rows integrate every period (settle_tol = 0: no settled transient ends)
+    settings = RecordSettings(transient=300, record=100, steps_per_period=steps_per_period,
+                              settle_tol=0.0)
     periods = settings.transient + settings.record
     gs = GearPair().to_system()
     W = gs.base_frequency(omega)
     nsp, m = steps_and_samples(gs.system, W, settings)
     out: dict = {"bench": "bifurcation", "quick": quick, "omega": omega, "W": W,
+                 "integrator": integrator,
                  "steps_per_period": nsp, "samples_per_period": m, "repeats": repeats,
                  "periods_per_value": periods, "load_before": load_average()}
     warm = RecordSettings(transient=2, record=4)
-    run_sweep(plan_for(2, omega, warm))  # compile
+    for integ in ("exact", "newmark"):
+        run_sweep(plan_for(2, omega, warm, integ))  # compile
     rows = []
-    small = plan_for(scaling_values, omega, settings)
+    small = plan_for(scaling_values, omega, settings, integrator)
     rows.append(("1 worker, this process", 1, scaling_values,
                  _repeat(small, SerialExecutor(), repeats, None)))
     for n in (1, 2):
         pool = ProcessExecutor(n)
         try:
             # warm the workers (interpreter start, imports, numba cache) outside the timing
-            timed(plan_for(2 * n, omega, warm), pool)
+            timed(plan_for(2 * n, omega, warm, integrator), pool)
             rows.append((f"{n} worker{'s' if n > 1 else ''}, process pool", n, scaling_values,
                          _repeat(small, pool, repeats, _worker_pids(pool))))
         finally:
             pool.close()
-    pool = ProcessExecutor(jobs)
-    try:
-        timed(plan_for(2 * jobs, omega, warm), pool)
-        target = plan_for(values, omega, settings)
-        rows.append((f"target: {jobs} workers", jobs, values,
-                     _repeat(target, pool, repeats, _worker_pids(pool))))
-    finally:
-        pool.close()
+    target_rows = []
+    if side_by_side:
+        # the issue-11 case, both integrators side by side in one pool, with the settled
+        # transients ended (the default) and with every period integrated
+        pool = ProcessExecutor(jobs)
+        try:
+            for integ in ("exact", "newmark"):
+                timed(plan_for(2 * jobs, omega, warm, integ), pool)
+            for rule, tol in (("settled ends (default)", RecordSettings().settle_tol),
+                              ("every period", 0.0)):
+                for integ in ("exact", "newmark"):
+                    st = RecordSettings(transient=300, record=100, settle_tol=tol)
+                    target = plan_for(values, omega, st, integ)
+                    r = _repeat(target, pool, repeats, _worker_pids(pool))
+                    target_rows.append({"integrator": integ, "transient": rule,
+                                        "settle_tol": tol, "workers": jobs, "values": values,
+                                        "values_per_chunk": target.values_per_chunk,
+                                        "chunks": target.n_chunks(), **r})
+        finally:
+            pool.close()
     base = rows[1][3]["wall_s"] / rows[1][2]  # 1-worker pool: seconds per value
     out["rows"] = [
         {"run": label, "workers": n, "values": v, "base_periods": v * periods,
@@ -140,17 +166,23 @@ def run(quick: bool = False, values: int = 400, scaling_values: int = 40, omega:
          "msteps_per_s_per_core": r["steps"] / r["wall_s"] / n / 1e6,
          "speedup_vs_1_worker": base / (r["wall_s"] / v)}
         for label, n, v, r in rows]
-    out["target_wall_s"] = rows[-1][3]["wall_s"]
-    out["values_per_chunk"] = target.values_per_chunk
-    out["chunks"] = target.n_chunks()
+    out["target"] = target_rows
+    by = {(t["integrator"], t["settle_tol"] > 0): t for t in target_rows}
+    if by:
+        out["target_wall_s"] = by[("exact", True)]["wall_s"]
+        for key, settled in (("target_ratio_settled", True), ("target_ratio_full", False)):
+            out[key] = by[("newmark", settled)]["wall_s"] / by[("exact", settled)]["wall_s"]
     out["load_after"] = load_average()
     return out
 
 
 def report(res: dict) -> None:
     print(f"GearPair() at omega = {res['omega']} (W = {res['W']:.4g}), c0 in [0.1, 3], fresh, "
-          f"{res['periods_per_value']} base periods per value (300 transient + 100 recorded), "
-          f"{res['steps_per_period']} Newmark steps per period, {res['samples_per_period']} "
+          f"{res['periods_per_value']} base periods per value (300 transient + 100 recorded, "
+          f"every one integrated), integrator {res['integrator']}"
+          + (f" ({res['steps_per_period']} Newmark steps per period)"
+             if res["integrator"] == "newmark" else "")
+          + f", {res['samples_per_period']} "
           f"samples per period, Lyapunov on; load average {res['load_before']:.2f} before\n")
     print(f"median of {res['repeats']} repeat(s) (min in brackets); CPU s: user + system "
           f"time of the workers (of this process for the serial row) over the run\n")
@@ -164,8 +196,24 @@ def report(res: dict) -> None:
               f"{r['periods_per_s_per_core']:.0f} | {r['msteps_per_s_per_core']:.1f} | "
               f"{r['speedup_vs_1_worker']:.2f} | {r['cpu_s']:.2f} | "
               f"{'' if pc is None else f'{pc:.0f}'} |")
-    print(f"\nload average {res['load_after']:.2f} after the run; chunking "
-          f"{res['values_per_chunk']} value(s) per chunk, {res['chunks']} chunks")
+    if res["target"]:
+        t0 = res["target"][0]
+        print(f"\n### The target side by side: {t0['values']} values x (300 + 100) base periods "
+              f"on {t0['workers']} workers\n")
+        print("| integrator | transient | wall [s], median (min) | base periods integrated | "
+              "chunks | Newmark / exact |")
+        print("|---|---|---|---|---|---|")
+        by = {(t["integrator"], t["transient"]): t for t in res["target"]}
+        for t in res["target"]:
+            ex = by[("exact", t["transient"])]
+            ratio = t["wall_s"] / ex["wall_s"] if t["integrator"] == "newmark" else 1.0
+            print(f"| {t['integrator']} | {t['transient']} | {t['wall_s']:.2f} "
+                  f"({t['wall_min_s']:.2f}) | {t['periods_integrated']:.0f} | {t['chunks']} | "
+                  f"{ratio:.2f} |")
+        print(f"\nissue 11: exact under 3 s on 2 cores ({res['target_wall_s']:.2f} s with the "
+              f"default), at least 4x faster than Newmark ({res['target_ratio_settled']:.2f}x "
+              f"with the default, {res['target_ratio_full']:.2f}x with every period)")
+    print(f"\nload average {res['load_after']:.2f} after the run")
 
 
 def main() -> None:
@@ -182,11 +230,15 @@ def main() -> None:
                     help="repeats of every row (default 3, --quick 1); the median is shown")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: 8 scaling values, 40 target values")
+    ap.add_argument("--integrator", choices=("exact", "newmark"), default="newmark",
+                    help="integrator of the throughput rows (default newmark)")
+    ap.add_argument("--no-target", action="store_true",
+                    help="skip the side-by-side target (exact and Newmark, 400 values)")
     ap.add_argument("--json", action="store_true", help="also print one JSON line")
     args = ap.parse_args()
     print(header("bench_bifurcation"))
     res = run(args.quick, args.values, args.scaling_values, args.omega, args.jobs,
-              args.steps_per_period, args.repeats)
+              args.steps_per_period, args.repeats, args.integrator, not args.no_target)
     report(res)
     if args.json:
         emit_json(res)

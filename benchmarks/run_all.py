@@ -53,7 +53,7 @@ BENCHES = (
     ("firstrun", "bench_firstrun.py", True, True, [], 1200),
     ("bifurcation", "bench_bifurcation.py", True, True, [], 900),
     ("bifurcation_800", "bench_bifurcation.py", True, True,
-     ["--steps-per-period", "19968", "--values", "100"], 900),
+     ["--steps-per-period", "19968", "--no-target"], 900),
     ("steps_convergence", "../scripts/steps_convergence.py", True, True, [], 900),
     ("toolbox", "bench_toolbox.py", False, False, [], 1800),
     # exact integrator and shooting vs Newmark and HB (tables as printed)
@@ -227,8 +227,10 @@ def summary_steady_state(d: dict) -> list[str]:
 
 
 def summary_bifurcation(d: dict) -> list[str]:
-    out = [f"GearPair() at omega = {d['omega']}, {d['steps_per_period']} steps per base period, "
-           f"{d['periods_per_value']} base periods per value", "",
+    steps = (f"{d['steps_per_period']} Newmark steps per base period"
+             if d.get("integrator", "newmark") == "newmark" else "exact integrator")
+    out = [f"GearPair() at omega = {d['omega']}, {steps}, "
+           f"{d['periods_per_value']} base periods per value, every one integrated", "",
            "| run | workers | values | wall [s], median (min) | periods/s/core | M steps/s/core "
            "| speedup vs 1 worker | CPU [s] | periods per CPU s |",
            "|---|---|---|---|---|---|---|---|---|"]
@@ -239,10 +241,22 @@ def summary_bifurcation(d: dict) -> list[str]:
                    f"{r['periods_per_s_per_core']:.0f} | {r['msteps_per_s_per_core']:.1f} | "
                    f"{r['speedup_vs_1_worker']:.2f} | {r.get('cpu_s', 0):.2f} | "
                    f"{'' if pc is None else f'{pc:.0f}'} |")
-    t = d["rows"][-1]
-    out += ["", f"- target: {t['values']} values x {d['periods_per_value']} periods on "
-            f"{t['workers']} workers in {t['wall_s']:.1f} s"
-            + (" (aim: 20 s)" if t["values"] == 400 else " (the 20 s aim is for 400 values)")]
+    if d.get("target"):
+        t0 = d["target"][0]
+        out += ["", f"The target side by side: {t0['values']} values x (300 + 100) base periods "
+                f"on {t0['workers']} workers (median of {d['repeats']})", "",
+                "| integrator | transient | wall [s], median (min) | base periods integrated "
+                "| Newmark / exact |", "|---|---|---|---|---|"]
+        by = {(t["integrator"], t["transient"]): t for t in d["target"]}
+        for t in d["target"]:
+            ex = by[("exact", t["transient"])]
+            ratio = t["wall_s"] / ex["wall_s"] if t["integrator"] == "newmark" else 1.0
+            out.append(f"| {t['integrator']} | {t['transient']} | {t['wall_s']:.2f} "
+                       f"({t['wall_min_s']:.2f}) | {t['periods_integrated']:.0f} | "
+                       f"{ratio:.2f} |")
+        out += ["", f"- issue 11: exact {d['target_wall_s']:.2f} s with the default (target: "
+                f"under 3 s), {d['target_ratio_settled']:.2f}x faster than Newmark with the "
+                f"default and {d['target_ratio_full']:.2f}x with every period (target: 4x)"]
     return out
 
 
