@@ -332,10 +332,11 @@ def record_attractor_exact(
     as one run) and end it once settled; the window (after the
     ``lyapunov_warmup`` periods of the tangent) another, with the tangent of the exact flow
     (the homogeneous block of the same exponentials: no saltation) renormalised once per base
-    period for the largest Lyapunov exponent, and the state recorded at every point of the
-    integrator's grid (a multiple of the waveform samples). The deflection extremes are taken
-    on that grid and made consistent with the contact states the exact flow visited (every
-    contact change is located exactly), so the impact regime is exact. ``steps`` counts grid
+    period for the largest Lyapunov exponent, and the state recorded at the waveform samples
+    (grid points: the grid is a multiple of them). The deflection extremes are taken in the
+    run over every grid point of the window and made consistent with the contact states the
+    exact flow visited (every contact change is located exactly), so the impact regime is
+    exact. ``steps`` counts grid
     steps; ``settings.steps_per_period`` does not apply (the grid follows the flow's fastest
     time scale).
     """
@@ -369,18 +370,16 @@ def record_attractor_exact(
     R = settings.record
     total = warm + R
     d = np.ones(n2) / np.sqrt(n2)
-    r = prop._run(z, 0.0, total * nsp, tangent=d[:, None] if settings.lyapunov else None,
-                  lyap=settings.lyapunov, rec=(warm * nsp, 1, R * nsp + 1), n_poi=total + 1,
-                  store_events=True)
-    knots, states = r["rec_z"], r["rec_s"]  # the window on the grid, its contact states
-    qvec = sample_coordinate(system)
     stride = nsp // m
-    xs = knots[:n, : R * nsp : stride]
-    q, dq = qvec @ xs, qvec @ knots[n:, : R * nsp : stride]
-    window = r["events"].tau >= warm * prop.period  # contact changes inside the window
-    u_min, u_max = _exact_deflection_extremes(system, prop, knots, states, warm * nsp,
-                                              r["events"].element[window],
-                                              r["events"].state[window])
+    # the window: its waveform samples, and the deflection extremes and contact states over
+    # every grid point of it (taken in the run, not recorded)
+    r = prop._run(z, 0.0, total * nsp, tangent=d[:, None] if settings.lyapunov else None,
+                  lyap=settings.lyapunov, rec=(warm * nsp, stride, R * m), n_poi=total + 1,
+                  store_events=False, extremes=(warm * nsp, total * nsp))
+    qvec = sample_coordinate(system)
+    xs = r["rec_z"]
+    q, dq = qvec @ xs[:n], qvec @ xs[n:]
+    u_min, u_max = _exact_deflection_extremes(system, r["extremes"])
     lyap = float("nan")
     log_growth = np.zeros(0)
     if settings.lyapunov:
@@ -402,24 +401,19 @@ def record_attractor_exact(
     )
 
 
-def _exact_deflection_extremes(system: System, prop, knots: np.ndarray, states: np.ndarray,
-                               k0: int, ev_element: np.ndarray, ev_state: np.ndarray
+def _exact_deflection_extremes(system: System, ext: np.ndarray
                                ) -> tuple[np.ndarray, np.ndarray]:
-    """Extremes of every element's ``u = w . x - E`` on the window's grid points, moved just
-    across a flank (``+-b``) where the exact flow visited that contact state between grid
-    points (a short contact the grid misses) or the gap: the regime
-    (:func:`geardyn.harmonic.solution.classify_impact`) is then the exact one."""
-    n = system.n_dof
-    U = prop.grid_deflections(knots[:n], k0)
+    """Extremes of every element's ``u = w . x - E`` over the window's grid points, moved
+    just across a flank (``+-b``) where the exact flow visited that contact state between
+    grid points (a short contact the grid misses) or the gap: the regime
+    (:func:`geardyn.harmonic.solution.classify_impact`) is then the exact one. ``ext[e] =
+    [min u, max u, visits of -1, 0, 1]`` from the run (:func:`..integrate._exact_kernels
+    .propagate`)."""
     lo, hi = [], []
     for e, el in enumerate(system.backlash):
-        u = U[e]
-        a, b_ = float(u.min()), float(u.max())
+        a, b_ = float(ext[e, 0]), float(ext[e, 1])
         b = el.half_gap
-        # visits of the states -1, 0, 1: on the grid, or entered at a contact change (counts,
-        # not np.unique, which sorts the whole window)
-        left, gap, right = (np.bincount(states[e] + 1, minlength=3)
-                            + np.bincount(ev_state[ev_element == e] + 1, minlength=3))
+        left, gap, right = ext[e, 2], ext[e, 3], ext[e, 4]
         if right and b_ <= b:
             b_ = float(np.nextafter(b, np.inf))
         if left and a >= -b:

@@ -950,12 +950,17 @@ def _grid_values(z, n2, kn, crow, cdrow, uo, duo, d, on2, u, du):
 @njit(cache=True, fastmath=FMA)
 def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, cache,
               rec_start, rec_stride, rec_z, rec_s, poi_z, log_growth, samp_k, samp_th, samp_z,
-              store, ev_tau, ev_elem, ev_state, ev_z, counters, max_abs, max_events):
+              store, ev_tau, ev_elem, ev_state, ev_z, counters, max_abs, max_events, ext_lo,
+              ext_hi, ext):
     """Advance ``y`` from ``th0`` inside grid step ``k0`` (``th0 = 0``: at grid point ``k0``)
     through ``n_steps`` grid steps. Records ``z`` (and ``s``) at grid points
     ``rec_start + j rec_stride`` (``j < rec_z.shape[1]``), at every ``nsp``-th grid point from
     ``k0`` in ``poi_z`` (with the tangent renormalised there when ``lyap``), and at the sorted
-    sample instants ``(samp_k, samp_th)``. Returns ``(status, grid index reached)``.
+    sample instants ``(samp_k, samp_th)``. Over the grid points ``ext_lo..ext_hi`` (unless
+    ``ext`` has no rows) ``ext[e] = [min u_e, max u_e, visits of the states -1, 0, 1]``, a
+    visit a grid point in the state or a contact change into it in a step of the window: the
+    deflection extremes and contact states of a recorded window without recording it at every
+    grid point. Returns ``(status, grid index reached)``.
 
     The loop of a grid step calls nothing on its common path (the full step that passes the
     exclusion test): ``z <- Ez y``, the deflections and slopes at the new grid point from
@@ -1035,6 +1040,12 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
     for e in range(ne):
         u0[e] = _dot(crow[e], y)
         du0[e] = _dot(cdrow[e], y)
+    n_ext = ext.shape[0]
+    if n_ext > 0 and th0 == 0.0 and ext_lo <= k0 <= ext_hi:
+        for e in range(ne):
+            ext[e, 0] = min(ext[e, 0], u0[e])
+            ext[e, 1] = max(ext[e, 1], u0[e])
+            ext[e, 3 + s[e]] += 1.0
     th = th0
     idx = state_index(s, nonlin)
     slot = idx % key.size
@@ -1269,6 +1280,8 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                     y[n2 + 2 + 2 * j] = s0 * ca + c0 * sa
                 # a crossing: switch the element that fired
                 counters[C_EVENTS] += 1
+                if n_ext > 0 and ext_lo <= k < ext_hi:
+                    ext[e_best, 3 + new_best] += 1.0
                 n_ev += 1
                 if store:
                     c = counters[C_EVENTS] - 1
@@ -1346,8 +1359,13 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
             for e in range(ne):
                 u0[e] = u1[e]
                 du0[e] = du1[e]
-        elif test:
+        elif test or n_ext > 0:
             ny0 = _grid_values(y, n2, kn, crow, cdrow, uo, duo, d, on2, u0, du0)
+        if n_ext > 0 and ext_lo <= k <= ext_hi:
+            for e in range(ne):
+                ext[e, 0] = min(ext[e, 0], u0[e])
+                ext[e, 1] = max(ext[e, 1], u0[e])
+                ext[e, 3 + s[e]] += 1.0
         while ptr < n_samp and samp_k[ptr] == k and samp_th[ptr] == 0.0:
             for i in range(n2):
                 samp_z[i, ptr] = y[i]

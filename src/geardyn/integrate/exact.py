@@ -583,7 +583,7 @@ class ExactPropagator:
 
     # -- the compiled run -----------------------------------------------------------------------
     def _run(self, z0, tau0: float, n_steps: int, *, s0=None, tangent=None, want_dW=False,
-             lyap=False, rec=None, n_poi=0, samples=None, store_events=True):
+             lyap=False, rec=None, n_poi=0, samples=None, store_events=True, extremes=None):
         n2 = 2 * self.n
         z0 = self._state(z0)
         k0, th0 = self._grid(tau0)
@@ -609,8 +609,15 @@ class ExactPropagator:
         per_step = self._static.hints.get("events_per_step", 0.0)
         cap = int(64 + 1.5 * per_step * (n_steps + 1)) if store_events else 0
         counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
+        # extremes and contact-state visits over the grid points ext_lo..ext_hi (run-relative
+        # ``extremes = (first, last)`` grid points from k0; none: an empty table)
+        ext_lo, ext_hi = (k0 + extremes[0], k0 + extremes[1]) if extremes else (0, -1)
+        n_ext = self.n_elements if extremes else 0
         builds = 0  # state builds of earlier tries (a retry finds their slots built)
         while True:
+            ext = np.zeros((n_ext, 5))
+            ext[:, 0] = np.inf
+            ext[:, 1] = -np.inf
             ev_tau = np.zeros(cap)
             ev_elem = np.zeros(cap, dtype=np.int64)
             ev_state = np.zeros(cap, dtype=np.int64)
@@ -623,7 +630,7 @@ class ExactPropagator:
                 self._sysi, self._sysx, self._cache, int(rs), int(rstride), rec_z, rec_s,
                 poi_z, log_growth, sk, sth, samp_z, bool(store_events), ev_tau, ev_elem,
                 ev_state, ev_z, counters, float(self.options.max_abs),
-                int(self.options.max_events_per_step))
+                int(self.options.max_events_per_step), int(ext_lo), int(ext_hi), ext)
             if status == K.STATUS_EVENT_CAPACITY:
                 cap = max(4 * cap, int(counters[K.C_EVENTS]) * 2)
                 continue
@@ -649,7 +656,8 @@ class ExactPropagator:
             "subdivisions": int(counters[K.C_SPLITS]),
         }
         return dict(y=yy, s=ss, Y=YY, eta=ee, rec_z=rec_z, rec_s=rec_s, poi_z=poi_z,
-                    log_growth=log_growth, samp_z=samp_z, events=events, stats=stats, s0=s)
+                    log_growth=log_growth, samp_z=samp_z, events=events, stats=stats, s0=s,
+                    extremes=ext)
 
     # -- public API -----------------------------------------------------------------------------
     def sample(self, y0, taus, tau0: float = 0.0) -> np.ndarray:
