@@ -20,6 +20,7 @@ from geardyn.analysis.poincare import (
     settled_period,
 )
 from geardyn.errors import ConfigError
+from geardyn.integrate.exact import ExactPropagator
 
 
 def orbit(n: int, k: int) -> np.ndarray:
@@ -109,8 +110,25 @@ def test_a_settled_subharmonic_records_the_window_of_the_full_transient(recorder
     scale = np.max(np.abs(full.x_poincare))
     for a, b in ((fast.x_poincare, full.x_poincare), (fast.v_poincare, full.v_poincare)):
         assert np.max(np.abs(a - b)) <= 1e-9 * scale
-    assert fast.lyapunov_per_period == pytest.approx(full.lyapunov_per_period, rel=1e-6)
     assert np.allclose(fast.u_max, full.u_max, rtol=0, atol=1e-9 * scale)
+    if recorder is record_attractor:
+        # Newmark: the window is integrated from the point of the same phase
+        assert fast.lyapunov_per_period == pytest.approx(full.lyapunov_per_period, rel=1e-6)
+    else:
+        # exact: the window is the settled cycle and its exponent the leading Floquet
+        # exponent of the cycle's exact monodromy: that of the orbit from another point of it
+        # (the full window's end), and what the tangent's growth averaged over the full
+        # window estimates (to the averaging error of 100 periods)
+        assert fast.stats["window"] == "one settled cycle"
+        n = fast.stats["settled_period"]
+        prop = ExactPropagator(s, 1.25)
+        z = np.concatenate([full.x_poincare[:, -1], full.v_poincare[:, -1]])
+        mu = np.linalg.eigvals(prop.trajectory(z, n).monodromy)
+        assert fast.lyapunov_per_period == pytest.approx(np.log(np.abs(mu).max()) / n,
+                                                         rel=1e-9)
+        assert fast.lyapunov_per_period == pytest.approx(full.lyapunov_per_period, rel=2e-2)
+        # the grid steps of the transient's chunks and of one cycle, not of the window
+        assert fast.steps == (fast.stats["transient_periods"] + n) * fast.steps_per_period
 
 
 def test_a_chaotic_motion_never_settles_and_gives_the_same_bits():
@@ -123,3 +141,32 @@ def test_a_chaotic_motion_never_settles_and_gives_the_same_bits():
     # the chunks carry the contact state: the pieces are the one run of the full transient
     assert np.array_equal(fast.x_poincare, full.x_poincare)
     assert np.array_equal(fast.v_poincare, full.v_poincare)
+
+
+def test_the_tangent_sees_the_mesh_exponent_of_two_identical_gears():
+    # the seed pair (two identical gears) at c0 = 3, omega = 0.3: the leading Floquet
+    # multiplier is the relative (mesh) motion's, real, above the in-phase motion's complex
+    # pair; the in-phase motion does not feel the mesh, so a tangent started along (1, ..., 1)
+    # stays in it and reports the in-phase exponent
+    from dataclasses import replace
+
+    from geardyn.integrate.tangent import start_direction
+
+    gs = replace(g.GearPair(), c0=3.0).to_system()
+    W = gs.base_frequency(0.3)
+    window = record_attractor_exact(gs.system, W, settings=RecordSettings(settled_cycle=False))
+    newmark = record_attractor(gs.system, W)
+    cycle = record_attractor_exact(gs.system, W)
+    z = np.concatenate([window.x_poincare[:, -1], window.v_poincare[:, -1]])
+    prop = ExactPropagator(gs.system, W)
+    mu = np.linalg.eigvals(prop.trajectory(z, 1).monodromy)
+    logs = np.sort(np.log(np.abs(mu)))[::-1]
+    assert abs(mu[np.argmax(np.abs(mu))].imag) == 0.0 and logs[0] - logs[1] > 0.1
+    assert cycle.lyapunov_per_period == pytest.approx(logs[0], rel=1e-9)
+    assert window.lyapunov_per_period == pytest.approx(logs[0], rel=1e-5)
+    assert newmark.lyapunov_per_period == pytest.approx(logs[0], rel=1e-3)
+    # and the in-phase exponent, which (1, ..., 1) reports, is below it
+    inphase, _, _ = prop.lyapunov(z, 100, n_warm=10, direction=np.ones(4) / 2.0)
+    assert inphase * prop.period < logs[0] - 0.1
+    d = start_direction(2)
+    assert abs(d[0] - d[1]) > 0.1 and abs(d[2] - d[3]) > 0.1 and abs(d @ d - 1.0) < 1e-15

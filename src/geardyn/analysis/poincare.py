@@ -53,7 +53,7 @@ from geardyn.integrate.newmark import (
     run_newmark,
 )
 from geardyn.integrate.response import RecordPlan
-from geardyn.integrate.tangent import run_tangent, sample_coordinate
+from geardyn.integrate.tangent import run_tangent, sample_coordinate, start_direction
 from geardyn.model.system import System
 
 #: Newmark steps in the period of the fastest time scale when recording an attractor (module
@@ -94,6 +94,13 @@ class RecordSettings:
     same phase as the transient's last (``transient - j`` a multiple of ``n``). A strongly
     damped pair settles in a few periods (the seed pair at ``omega = 0.3``: in 1 to 3 of
     300), a chaotic or quasi-periodic motion never. ``0`` integrates every transient period.
+
+    ``settled_cycle`` (the exact recorder, :func:`record_attractor_exact`): the window of a
+    settled transient is its one ``nT`` cycle, integrated once with its exact monodromy: the
+    ``record`` Poincare points, waveform samples and deflection extremes are the cycle's
+    (which the window would repeat to round-off), and the largest Lyapunov exponent is the
+    leading Floquet exponent ``log max |mu| / (n T)`` of that monodromy (what the tangent's
+    growth averaged over the window estimates). ``False`` integrates the whole window.
     """
 
     transient: int = 300
@@ -103,6 +110,7 @@ class RecordSettings:
     lyapunov: bool = True
     lyapunov_warmup: int = 10
     settle_tol: float = 1e-12
+    settled_cycle: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "transient", _int(self.transient, "transient", 0))
@@ -116,6 +124,8 @@ class RecordSettings:
             object.__setattr__(self, "samples_per_period",
                                _int(self.samples_per_period, "samples_per_period", 4))
         require(isinstance(self.lyapunov, bool), "lyapunov", "true or false", self.lyapunov)
+        require(isinstance(self.settled_cycle, bool), "settled_cycle", "true or false",
+                self.settled_cycle)
         tol = self.settle_tol
         require(isinstance(tol, int | float) and not isinstance(tol, bool)
                 and math.isfinite(tol) and 0.0 <= tol <= 1e-6, "settle_tol",
@@ -365,12 +375,20 @@ def record_attractor_exact(
         tally["s"] = r["s"]
         return r["poi_z"][:, 1:], r["y"][:n2].copy()
 
-    z, ran, settled = settle(step, np.concatenate([x, v]), plain, settings.settle_tol)
-    steps = tally["steps"]
-    R = settings.record
-    total = warm + R
-    d = np.ones(n2) / np.sqrt(n2)
     stride = nsp // m
+    R = settings.record
+    z, ran, settled = settle(step, np.concatenate([x, v]), plain, settings.settle_tol)
+    if settled and settings.settled_cycle:
+        # the window starts warm periods later: warm mod n into the cycle (a settled cycle
+        # needs no warm-up of the tangent, its monodromy is exact)
+        rec = _settled_cycle(system, prop, z, settled, settings, m, warm % settled)
+        if rec is not None:
+            rec.stats["transient_periods"] = ran
+            return replace(rec, steps=tally["steps"] + rec.steps,
+                           wall_time=time.perf_counter() - t0)
+    steps = tally["steps"]
+    total = warm + R
+    d = start_direction(n)
     # the window: its waveform samples, and the deflection extremes and contact states over
     # every grid point of it (taken in the run, not recorded)
     r = prop._run(z, 0.0, total * nsp, tangent=d[:, None] if settings.lyapunov else None,
@@ -399,6 +417,46 @@ def record_attractor_exact(
         steps=steps + int(stats["grid_steps"]), wall_time=time.perf_counter() - t0,
         stats=stats,
     )
+
+
+def _settled_cycle(system: System, prop, z: np.ndarray, n: int, settings: RecordSettings,
+                   m: int, offset: int) -> AttractorRecord | None:
+    """The window of a settled transient from its one ``nT`` cycle from ``z``
+    (:class:`RecordSettings`, ``settled_cycle``), the window's first point ``offset`` periods
+    into the cycle; ``None`` if the cycle does not close to ``settle_tol`` (then the caller
+    integrates the window)."""
+    nsp = prop.steps_per_period
+    n2 = 2 * system.n_dof
+    R = settings.record
+    stride = nsp // m
+    r = prop._run(z, 0.0, n * nsp, tangent=np.eye(n2) if settings.lyapunov else None,
+                  rec=(0, stride, n * m), n_poi=n + 1, store_events=False,
+                  extremes=(0, n * nsp))
+    cyc = r["poi_z"]
+    scale = max(float(np.abs(cyc).max()), 1e-300)
+    if float(np.abs(cyc[:, n] - cyc[:, 0]).max()) > settings.settle_tol * scale:
+        return None
+    poi = cyc[:, (offset + np.arange(R + 1)) % n]
+    xs = r["rec_z"][:, (offset * m + np.arange(R * m)) % (n * m)]
+    qvec = sample_coordinate(system)
+    nd = system.n_dof
+    u_min, u_max = _exact_deflection_extremes(system, r["extremes"])
+    lyap = float("nan")
+    log_growth = np.zeros(0)
+    if settings.lyapunov:
+        mu = np.linalg.eigvals(r["Y"])
+        lam_T = float(np.log(np.max(np.abs(mu)))) / n  # per base period
+        lyap = lam_T / prop.period
+        log_growth = np.full(R, lam_T)
+    stats = dict(r["stats"])
+    stats.update(qvec=qvec.tolist(), integrator="exact", settled_period=n,
+                 window="one settled cycle")
+    return AttractorRecord(
+        W=float(prop.omega), period=prop.period, x_poincare=poi[:nd].copy(),
+        v_poincare=poi[nd:].copy(), q=qvec @ xs[:nd], dq=qvec @ xs[nd:], u_min=u_min,
+        u_max=u_max, half_gaps=np.array([e.half_gap for e in system.backlash], dtype=float),
+        lyapunov=lyap, log_growth=log_growth, samples_per_period=m, steps_per_period=nsp,
+        steps=int(stats["grid_steps"]), wall_time=0.0, stats=stats)
 
 
 def _exact_deflection_extremes(system: System, ext: np.ndarray

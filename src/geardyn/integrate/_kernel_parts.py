@@ -21,6 +21,8 @@ same wherever it runs. The kernels' disk cache does not see edits of a piece: cl
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -34,6 +36,27 @@ jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 #: chain: measured 14.2 -> 12.1 ns per step on the seed pair (Xeon 2.6 GHz); results change at
 #: the rounding level only.
 FMA = {"contract"}
+
+#: the golden angle (radians): the tangent's start direction has components cos(1 + g i)
+GOLDEN_ANGLE = 2.399963229728653
+
+
+@njit(cache=True, fastmath=FMA, inline="always")
+def tangent_start(n2, i):
+    """Component ``i`` of the tangent's start direction in ``(x, v)`` (``n2 = 2 n``
+    components): ``cos(1 + g i)`` with ``g`` the golden angle, normalised (every integrator's
+    Lyapunov tangent starts here).
+
+    Its components have distinct magnitudes, so it lies in no invariant subspace of a
+    symmetric system. With two identical gears (the seed's pair) the in-phase and the
+    relative motion decouple in the linear part and the mesh acts on the relative one only:
+    ``(1, ..., 1)`` is purely in-phase, its growth is the in-phase exponent, and the mesh's
+    exponent (a positive one in chaos) is seen only once rounding has seeded it."""
+    acc = 0.0
+    for j in range(n2):
+        c = math.cos(1.0 + GOLDEN_ANGLE * j)
+        acc += c * c
+    return math.cos(1.0 + GOLDEN_ANGLE * i) / math.sqrt(acc)
 
 
 @njit(cache=True, fastmath=FMA, inline="always")

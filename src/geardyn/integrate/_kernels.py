@@ -72,6 +72,7 @@ from geardyn.integrate._kernel_parts import (
     setup2,
     solve_state,
     tangent_accel,
+    tangent_start,
 )
 
 jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
@@ -113,8 +114,12 @@ def _family_2dof(tangent: bool):
         u, s, acc1, acc2 = initial2(x1, x2, v1, v2, table[last, 0], table[last, 1], E0, w1, w2, b,
                                     kc, l1, l2, c11, c12, c21, c22, k11, k12, k21, k22,
                                     n11, n12, n21, n22)
-        # tangent: (1, 1, 1, 1)/2 in (x, v), acceleration from the linearised equilibrium
-        tx1 = tx2 = tv1 = tv2 = 0.5
+        # tangent: the start direction (_kernel_parts.tangent_start) in (x, v), acceleration
+        # from the linearised equilibrium
+        tx1 = tangent_start(4, 0)
+        tx2 = tangent_start(4, 1)
+        tv1 = tangent_start(4, 2)
+        tv2 = tangent_start(4, 3)
         ta1 = ta2 = 0.0
         if tangent:
             ta1, ta2 = accel2(s, kc, c11, c12, c21, c22, k11, k12, k21, k22, n11, n12, n21, n22,
@@ -315,8 +320,8 @@ def _family_any(tangent: bool):
         for i in range(n):
             x[i] = x0[i]
             v[i] = v0[i]
-            tx[i] = 1.0 / math.sqrt(2.0 * n)  # the tangent starts as (1, ..., 1) / sqrt(2 n)
-            tv[i] = 1.0 / math.sqrt(2.0 * n)
+            tx[i] = tangent_start(2 * n, i)  # the start direction (_kernel_parts)
+            tv[i] = tangent_start(2 * n, n + i)
             ta[i] = 0.0
         for e in range(ne):
             kk[e] = k0[e]

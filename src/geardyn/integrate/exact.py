@@ -718,7 +718,8 @@ class ExactPropagator:
         """Largest Lyapunov exponent (per unit ``tau``) from the tangent of the exact flow.
 
         The tangent is the homogeneous block of the same exponentials (no saltation, module
-        docstring), started along ``direction`` (default ``(1, ..., 1)/sqrt(2n)``), carried
+        docstring), started along ``direction`` (default
+        :func:`geardyn.integrate.tangent.start_direction`), carried
         through ``n_warm`` periods, then renormalised once per period over ``n_periods``.
         Returns ``(exponent, log growth per period, final z)``.
         """
@@ -726,8 +727,12 @@ class ExactPropagator:
             require(isinstance(v, int | np.integer) and v >= lo, name, f"an integer >= {lo}",
                     v)
         n2 = 2 * self.n
-        d = (np.ones(n2) / math.sqrt(n2) if direction is None
-             else np.array(direction, dtype=float).reshape(n2))
+        if direction is None:
+            from geardyn.integrate.tangent import start_direction
+
+            d = start_direction(self.n)
+        else:
+            d = np.array(direction, dtype=float).reshape(n2)
         total = int(n_warm) + int(n_periods)
         r = self._run(y0, 0.0, total * self.steps_per_period, tangent=d[:, None], lyap=True,
                       n_poi=total + 1, store_events=False)

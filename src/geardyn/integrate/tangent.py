@@ -28,7 +28,7 @@ equilibrium of the new state (it jumps there; ``y`` and ``y'`` do not). The expo
 second order in the step (measured: the same to 1e-4 at 800 and 25 600 steps per period). The
 trajectory itself is not changed: it is the plain Newmark one.
 
-The tangent starts as ``(dx, dv) = (1, ..., 1) / sqrt(2 n)`` with ``da`` from the linearised
+The tangent starts along :func:`start_direction` (``(dx, dv)``) with ``da`` from the linearised
 equilibrium, is integrated through ``n_warm`` periods to align with the leading direction, and
 over each of the ``n_rec`` recorded periods its growth ``|(dx, dv)|`` is logged and it is
 renormalised (once per base period: growth or decay over one period stays far inside the
@@ -103,6 +103,16 @@ def sample_coordinate(system: System) -> np.ndarray:
     return e
 
 
+def start_direction(n_dof: int) -> np.ndarray:
+    """The unit vector in ``(x, v)`` (``2 n_dof`` components) along which every integrator's
+    Lyapunov tangent starts: in no invariant subspace of a symmetric system
+    (:func:`._kernel_parts.tangent_start`, the one rule)."""
+    from geardyn.integrate._kernel_parts import tangent_start
+
+    n2 = 2 * int(n_dof)
+    return np.array([tangent_start(n2, i) for i in range(n2)])
+
+
 def run_tangent(
     system: System,
     omega: float,
@@ -161,4 +171,4 @@ def run_tangent(
     )
 
 
-__all__ = ["TangentRun", "run_tangent", "sample_coordinate"]
+__all__ = ["TangentRun", "run_tangent", "sample_coordinate", "start_direction"]
