@@ -275,22 +275,31 @@ def throughput_section(gs, steady: dict, repeats: int, out: dict) -> None:
 
 def recording_section(gs, repeats: int, out: dict) -> None:
     system, W = gs.system, gs.base_frequency(OMEGA)
-    st = RecordSettings()
+    # every period integrated (settle_tol = 0): the integrators' throughput; then the
+    # defaults, where a settled transient ends early and a settled exact window is one cycle
+    st = RecordSettings(settle_tol=0.0)
+    default = RecordSettings()
     warm = RecordSettings(transient=2, record=4)
-    rate, recs = {}, {}
+    rate, recs, t_def, rec_def = {}, {}, {}, {}
     for name, fn in (("exact", record_attractor_exact), ("newmark", record_attractor)):
         fn(system, W, settings=warm)
         t, _, recs[name] = timed(lambda fn=fn: fn(system, W, settings=st), repeats)
         rate[name] = (st.transient + st.record) / t
+        t_def[name], _, rec_def[name] = timed(lambda fn=fn: fn(system, W, settings=default),
+                                              repeats)
     out.update({f"record_periods_per_s_{k}": v for k, v in rate.items()})
+    out.update({f"record_default_s_{k}": v for k, v in t_def.items()})
     print(f"\n### 5. Recording an attractor (Table 1, omega = {OMEGA}, {st.transient} + "
           f"{st.record} base periods, Lyapunov on), load {load_average():.2f}\n")
-    print("| recorder | steps per period | base periods / s | Lyapunov exponent |")
-    print("|---|---|---|---|")
+    print("| recorder | steps per period | base periods / s (every period) | Lyapunov exponent "
+          "| time, defaults | periods integrated, defaults | Lyapunov exponent, defaults |")
+    print("|---|---|---|---|---|---|---|")
     for name in rate:
-        r = recs[name]
-        print(f"| {name} | {r.steps_per_period} | {rate[name]:.4g} | {r.lyapunov:.6g} |")
-    print(f"| ratio exact / Newmark | | {rate['exact'] / rate['newmark']:.2f} | |")
+        r, d = recs[name], rec_def[name]
+        print(f"| {name} | {r.steps_per_period} | {rate[name]:.4g} | {r.lyapunov:.6g} | "
+              f"{fmt(t_def[name])} | {d.steps / d.steps_per_period:.0f} | {d.lyapunov:.6g} |")
+    print(f"| ratio exact / Newmark | | {rate['exact'] / rate['newmark']:.2f} | | "
+          f"{t_def['newmark'] / t_def['exact']:.2f} | | |")
 
 
 def per_point_section(gs, repeats: int, out: dict) -> None:
