@@ -349,6 +349,10 @@ def _osc_table(nsp: int, hs: np.ndarray) -> np.ndarray:
     return table
 
 
+#: the extremes table of a run that takes none (:meth:`ExactPropagator._run`; never written)
+_NO_EXTREMES = np.zeros((0, 5))
+
+
 class ExactPropagator:
     """Exact flow of ``system`` at base frequency ``W`` (module docstring).
 
@@ -615,9 +619,11 @@ class ExactPropagator:
         n_ext = self.n_elements if extremes else 0
         builds = 0  # state builds of earlier tries (a retry finds their slots built)
         while True:
-            ext = np.zeros((n_ext, 5))
-            ext[:, 0] = np.inf
-            ext[:, 1] = -np.inf
+            ext = _NO_EXTREMES
+            if n_ext:
+                ext = np.zeros((n_ext, 5))
+                ext[:, 0] = np.inf
+                ext[:, 1] = -np.inf
             ev_tau = np.zeros(cap)
             ev_elem = np.zeros(cap, dtype=np.int64)
             ev_state = np.zeros(cap, dtype=np.int64)
