@@ -88,7 +88,9 @@ def choices(settings: PaperSettings) -> Table:
          "period-2 region (omega about 0.45) gives chaos (docs/reproduction.md)"),
         ("bifurcation sweep", f"up-sweep (state carried over), two chains (static "
          f"equilibrium and a seeded perturbation), {settings.bif_periods[0]} transient + "
-         f"{settings.bif_periods[1]} recorded base periods, {settings.bif_steps} values",
+         f"{settings.bif_periods[1]} recorded base periods, {settings.bif_steps} values; a "
+         "transient ends early once periodic to 1e-12 (--settle-tol), and with the exact "
+         "integrator a settled window is its one cycle, its exponent the exact Floquet one",
          "as a slowly varied experiment; two chains expose coexisting attractors"),
         ("maps", f"regime charts over (omega, c0), (omega, e0) at f0 = {BIF_F0:g} and over "
          f"(omega, f0) with f0 from {REGIME_MAPS['f0'][0]:g}, omega {MAP_OMEGA[0]:g} to "
