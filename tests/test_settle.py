@@ -170,3 +170,17 @@ def test_the_tangent_sees_the_mesh_exponent_of_two_identical_gears():
     assert inphase * prop.period < logs[0] - 0.1
     d = start_direction(2)
     assert abs(d[0] - d[1]) > 0.1 and abs(d[2] - d[3]) > 0.1 and abs(d @ d - 1.0) < 1e-15
+
+
+def test_a_sweep_reports_the_periods_it_integrated():
+    from geardyn.studies.diagram import bifurcation
+
+    s = oscillator(0.12, 0.25, 0.6)
+    fast = bifurcation(s, "omega", [1.2, 1.25, 1.3])
+    full = bifurcation(s, "omega", [1.2, 1.25, 1.3], settings=RecordSettings(settle_tol=0.0))
+    done, nominal = fast.periods_integrated()
+    assert nominal == 3 * 400 and done < nominal
+    assert full.periods_integrated() == (nominal, nominal)
+    assert f"; {done} of {nominal} base periods integrated" in fast.report()[0]
+    assert "base periods integrated" not in full.report()[0]
+    assert [p.motion.label for p in fast.points] == [p.motion.label for p in full.points]

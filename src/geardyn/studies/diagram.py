@@ -508,12 +508,23 @@ class BifurcationResult(Outcome):
                             dte_scale=fig["dte_scale"], title=fig["title"], hb=self.hb)()
         return written
 
+    def periods_integrated(self) -> tuple[int, int]:
+        """``(integrated, nominal)`` base periods over every point: a settled transient ends
+        early (:class:`~geardyn.analysis.poincare.RecordSettings`), so the first can be far
+        below ``(transient + record)`` per point."""
+        st = self.plan.settings
+        done = sum(p.steps / p.steps_per_period for p in self.points if p.steps_per_period)
+        return int(round(done)), len(self.points) * (st.transient + st.record)
+
     def report(self) -> list[str]:
         """The lines ``geardyn bifurcation`` prints."""
         plan, counts = self.plan, self.counts()
+        done, nominal = self.periods_integrated()
+        settled = (f"; {done} of {nominal} base periods integrated (settled motions end "
+                   "early: --settle-tol)" if done < nominal else "")
         return [f"bifurcation: {plan.name} from {plan.values[0]:g} to {plan.values[-1]:g} "
                 f"({len(plan.values)} values, {plan.mode}, {plan.runs} run(s)): "
-                + ", ".join(f"{n} {m}" for m, n in counts.items()),
+                + ", ".join(f"{n} {m}" for m, n in counts.items()) + settled,
                 self.summary().rstrip()]
 
 
