@@ -184,3 +184,21 @@ def test_a_sweep_reports_the_periods_it_integrated():
     assert f"; {done} of {nominal} base periods integrated" in fast.report()[0]
     assert "base periods integrated" not in full.report()[0]
     assert [p.motion.label for p in fast.points] == [p.motion.label for p in full.points]
+
+
+@pytest.mark.parametrize("recorder", [record_attractor_exact, record_attractor])
+def test_a_blow_up_in_a_later_chunk_reports_its_time_from_the_start(recorder):
+    # negative damping: the motion grows until the integrator stops it, in the third chunk
+    # of the transient (periods 16 to 32); the time is that of the one-piece run
+    from geardyn.errors import IntegrationError
+
+    s = g.System(mass=[[1.0]], damping=[[-0.2]], stiffness=[[1.0]],
+                 backlash=[g.Backlash(coordinate=[1.0], load=[1.0], stiffness=1.0,
+                                      half_gap=1.0)],
+                 forcing=[g.Forcing(1, cos=0.2, dof=1)])
+    times = []
+    for tol in (1e-12, 0.0):
+        with pytest.raises(IntegrationError) as err:
+            recorder(s, 0.7, settings=RecordSettings(settle_tol=tol))
+        times.append(err.value.time)
+    assert times[0] == times[1] > 16 * 2 * np.pi / 0.7

@@ -44,7 +44,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from geardyn.errors import require
+from geardyn.errors import IntegrationError, require
 from geardyn.integrate._excitation import static_equilibrium
 from geardyn.integrate.newmark import (
     NewmarkOptions,
@@ -297,10 +297,13 @@ def record_attractor(
     prepared = prepare(system, omega, opts)
     warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
     plain = settings.transient - warm
-    tally = {"steps": 0, "wall": 0.0}
+    tally = {"steps": 0, "wall": 0.0, "periods": 0}
 
     def step(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        raw = run_newmark(system, omega, k, z[:n], z[n:], RecordPlan(0, 1, 0), opts, prepared)
+        # period_offset: a blow-up reports its time from the start of the transient
+        raw = run_newmark(system, omega, k, z[:n], z[n:], RecordPlan(0, 1, 0), opts, prepared,
+                          period_offset=tally["periods"])
+        tally["periods"] += k
         tally["steps"] += raw.steps
         tally["wall"] += raw.wall_time
         pts = np.concatenate([raw.x_poincare[:, 1:], raw.v_poincare[:, 1:]])
@@ -366,11 +369,17 @@ def record_attractor_exact(
     warm = min(settings.lyapunov_warmup, settings.transient) if settings.lyapunov else 0
     plain = settings.transient - warm
     n2 = 2 * n
-    tally = {"steps": 0, "s": None}
+    tally = {"steps": 0, "s": None, "periods": 0}
 
     def step(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         # the contact state is carried from chunk to chunk, so the pieces are one run
-        r = prop._run(z, 0.0, k * nsp, s0=tally["s"], n_poi=k + 1, store_events=False)
+        try:
+            r = prop._run(z, 0.0, k * nsp, s0=tally["s"], n_poi=k + 1, store_events=False)
+        except IntegrationError as exc:  # its time from the start of the transient
+            raise IntegrationError(str(exc).split(" at tau=")[0],
+                                   time=exc.time + tally["periods"] * prop.period,
+                                   where=exc.where) from None
+        tally["periods"] += k
         tally["steps"] += r["stats"]["grid_steps"]
         tally["s"] = r["s"]
         return r["poi_z"][:, 1:], r["y"][:n2].copy()
