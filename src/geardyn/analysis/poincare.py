@@ -44,7 +44,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from geardyn.errors import IntegrationError, require
+from geardyn.errors import require
 from geardyn.integrate._excitation import static_equilibrium
 from geardyn.integrate.newmark import (
     NewmarkOptions,
@@ -373,12 +373,9 @@ def record_attractor_exact(
 
     def step(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         # the contact state is carried from chunk to chunk, so the pieces are one run
-        try:
-            r = prop._run(z, 0.0, k * nsp, s0=tally["s"], n_poi=k + 1, store_events=False)
-        except IntegrationError as exc:  # its time from the start of the transient
-            raise IntegrationError(str(exc).split(" at tau=")[0],
-                                   time=exc.time + tally["periods"] * prop.period,
-                                   where=exc.where) from None
+        # period_offset: a blow-up reports its time from the start of the transient
+        r = prop._run(z, 0.0, k * nsp, s0=tally["s"], n_poi=k + 1, store_events=False,
+                      period_offset=tally["periods"])
         tally["periods"] += k
         tally["steps"] += r["stats"]["grid_steps"]
         tally["s"] = r["s"]
@@ -390,11 +387,10 @@ def record_attractor_exact(
     if settled and settings.settled_cycle:
         # the window starts warm periods later: warm mod n into the cycle (a settled cycle
         # needs no warm-up of the tangent, its monodromy is exact)
-        rec = _settled_cycle(system, prop, z, settled, settings, m, warm % settled)
+        rec = _settled_cycle(system, prop, z, settled, settings, m, warm % settled,
+                             (ran, tally["steps"], t0))
         if rec is not None:
-            rec.stats["transient_periods"] = ran
-            return replace(rec, steps=tally["steps"] + rec.steps,
-                           wall_time=time.perf_counter() - t0)
+            return rec
     steps = tally["steps"]
     total = warm + R
     d = start_direction(n)
@@ -429,11 +425,13 @@ def record_attractor_exact(
 
 
 def _settled_cycle(system: System, prop, z: np.ndarray, n: int, settings: RecordSettings,
-                   m: int, offset: int) -> AttractorRecord | None:
+                   m: int, offset: int, transient: tuple[int, int, float]
+                   ) -> AttractorRecord | None:
     """The window of a settled transient from its one ``nT`` cycle from ``z``
     (:class:`RecordSettings`, ``settled_cycle``), the window's first point ``offset`` periods
     into the cycle; ``None`` if the cycle does not close to ``settle_tol`` (then the caller
-    integrates the window)."""
+    integrates the window). ``transient``: its periods and grid steps, and the recording's
+    start time (``perf_counter``)."""
     nsp = prop.steps_per_period
     n2 = 2 * system.n_dof
     R = settings.record
@@ -458,14 +456,16 @@ def _settled_cycle(system: System, prop, z: np.ndarray, n: int, settings: Record
         lyap = lam_T / prop.period
         log_growth = np.full(R, lam_T)
     stats = dict(r["stats"])
+    ran, transient_steps, t0 = transient
     stats.update(qvec=qvec.tolist(), integrator="exact", settled_period=n,
-                 window="one settled cycle")
+                 window="one settled cycle", transient_periods=ran)
     return AttractorRecord(
         W=float(prop.omega), period=prop.period, x_poincare=poi[:nd].copy(),
         v_poincare=poi[nd:].copy(), q=qvec @ xs[:nd], dq=qvec @ xs[nd:], u_min=u_min,
         u_max=u_max, half_gaps=np.array([e.half_gap for e in system.backlash], dtype=float),
         lyapunov=lyap, log_growth=log_growth, samples_per_period=m, steps_per_period=nsp,
-        steps=int(stats["grid_steps"]), wall_time=0.0, stats=stats)
+        steps=transient_steps + int(stats["grid_steps"]),
+        wall_time=time.perf_counter() - t0, stats=stats)
 
 
 def _exact_deflection_extremes(system: System, ext: np.ndarray

@@ -946,6 +946,16 @@ def _grid_values(z, n2, kn, crow, cdrow, uo, duo, d, on2, u, du):
     return math.sqrt(acc)
 
 
+@njit(cache=True, inline="always")
+def _take_extremes(ext, u, s):
+    """A grid point of the extremes window: ``u`` into ``ext[e, 0:2]`` (min, max), a visit of
+    the contact state ``s[e]`` into ``ext[e, 2:5]`` (:func:`propagate`)."""
+    for e in range(u.size):
+        ext[e, 0] = min(ext[e, 0], u[e])
+        ext[e, 1] = max(ext[e, 1], u[e])
+        ext[e, 3 + s[e]] += 1.0
+
+
 # ---- the run -------------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FMA)
 def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, cache,
@@ -1042,10 +1052,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
         du0[e] = _dot(cdrow[e], y)
     n_ext = ext.shape[0]
     if n_ext > 0 and th0 == 0.0 and ext_lo <= k0 <= ext_hi:
-        for e in range(ne):
-            ext[e, 0] = min(ext[e, 0], u0[e])
-            ext[e, 1] = max(ext[e, 1], u0[e])
-            ext[e, 3 + s[e]] += 1.0
+        _take_extremes(ext, u0, s)
     th = th0
     idx = state_index(s, nonlin)
     slot = idx % key.size
@@ -1219,30 +1226,10 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                     for i in range(n2):
                         Y[i, 0] = eb[i]
                 elif q > 1:
-                    for j in range(n2):  # Horner chains four at a time (_horner_vectors)
-                        i = 0
-                        while i + 4 <= n2:
-                            a0 = Mz[slot, j, P * n2 + i]
-                            a1 = Mz[slot, j, P * n2 + i + 1]
-                            a2 = Mz[slot, j, P * n2 + i + 2]
-                            a3 = Mz[slot, j, P * n2 + i + 3]
-                            for kk in range(P - 1, -1, -1):
-                                b = kk * n2 + i
-                                a0 = a0 * r + Mz[slot, j, b]
-                                a1 = a1 * r + Mz[slot, j, b + 1]
-                                a2 = a2 * r + Mz[slot, j, b + 2]
-                                a3 = a3 * r + Mz[slot, j, b + 3]
-                            Cq[i, j] = a0
-                            Cq[i + 1, j] = a1
-                            Cq[i + 2, j] = a2
-                            Cq[i + 3, j] = a3
-                            i += 4
-                        while i < n2:
-                            acc = Mz[slot, j, P * n2 + i]
-                            for kk in range(P - 1, -1, -1):
-                                acc = acc * r + Mz[slot, j, kk * n2 + i]
-                            Cq[i, j] = acc
-                            i += 1
+                    for j in range(n2):  # column j of exp(L r h)'s z block: Horner
+                        _horner_vectors(Mz[slot, j], P, n2, r, eb)
+                        for i in range(n2):
+                            Cq[i, j] = eb[i]
                     for i in range(n2):
                         for c in range(q):
                             acc = 0.0
@@ -1362,10 +1349,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
         elif test or n_ext > 0:
             ny0 = _grid_values(y, n2, kn, crow, cdrow, uo, duo, d, on2, u0, du0)
         if n_ext > 0 and ext_lo <= k <= ext_hi:
-            for e in range(ne):
-                ext[e, 0] = min(ext[e, 0], u0[e])
-                ext[e, 1] = max(ext[e, 1], u0[e])
-                ext[e, 3 + s[e]] += 1.0
+            _take_extremes(ext, u0, s)
         while ptr < n_samp and samp_k[ptr] == k and samp_th[ptr] == 0.0:
             for i in range(n2):
                 samp_z[i, ptr] = y[i]

@@ -587,7 +587,8 @@ class ExactPropagator:
 
     # -- the compiled run -----------------------------------------------------------------------
     def _run(self, z0, tau0: float, n_steps: int, *, s0=None, tangent=None, want_dW=False,
-             lyap=False, rec=None, n_poi=0, samples=None, store_events=True, extremes=None):
+             lyap=False, rec=None, n_poi=0, samples=None, store_events=True, extremes=None,
+             period_offset=0):
         n2 = 2 * self.n
         z0 = self._state(z0)
         k0, th0 = self._grid(tau0)
@@ -642,8 +643,10 @@ class ExactPropagator:
                 continue
             break
         if status != K.STATUS_OK:
-            raise IntegrationError(_STATUS_TEXT[status], time=self.grid_time(int(k_end)),
-                                   where=f"W={self.omega:.6g}")
+            # period_offset: earlier periods of a run continued in pieces
+            raise IntegrationError(_STATUS_TEXT[status], where=f"W={self.omega:.6g}",
+                                   time=self.grid_time(int(k_end))
+                                   + period_offset * self.period)
         n_ev = int(counters[K.C_EVENTS]) if store_events else 0
         if counters[K.C_STEPS]:
             h = self._static.hints
@@ -764,13 +767,8 @@ def run_exact(system: System, omega: float, n_periods: int, x0: np.ndarray, v0: 
 
     t0 = time.perf_counter()
     z0 = np.concatenate([np.asarray(x0, dtype=float), np.asarray(v0, dtype=float)])
-    try:
-        r = prop._run(z0, 0.0, int(n_periods) * prop.steps_per_period, rec=rec,
-                      n_poi=int(n_periods) + 1, store_events=False)
-    except IntegrationError as exc:
-        raise IntegrationError(str(exc).split(" at tau=")[0],
-                               time=exc.time + period_offset * prop.period,
-                               where=f"W={omega:.6g}") from None
+    r = prop._run(z0, 0.0, int(n_periods) * prop.steps_per_period, rec=rec,
+                  n_poi=int(n_periods) + 1, store_events=False, period_offset=period_offset)
     wall = time.perf_counter() - t0
     n = system.n_dof
     stats = dict(r["stats"])
