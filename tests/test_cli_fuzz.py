@@ -75,6 +75,8 @@ def check_outcome(argv, code, err):
     assert code in (0, 2, 3), (argv, code, err)
     assert "Traceback" not in err, (argv, err)
     problems = [line for line in err.splitlines() if not line.startswith("geardyn: warning: ")]
+    if "--progress" in argv:  # a progress bar asked for: its lines are on stderr too
+        problems = [line for line in problems if line.startswith("geardyn: ")]
     if code == 0:
         assert problems == [], (argv, err)
     else:

@@ -236,7 +236,7 @@ class Continuation:
         a step that may still be refused does not pay for it."""
         self._anchor = p
         y0 = np.concatenate([p.A, [p.lam]])
-        y_pred = y0 + ds * p.tangent
+        y_pred = self._predict(p, y0, ds)
         y, it, ok, (R, JA, Jl) = self.correct(y_pred, p.tangent)
         if not ok:
             return None, it
@@ -249,6 +249,41 @@ class Continuation:
         res = self.last_residual
         t = self._tangent(JA, Jl, p.tangent)
         return self._make_point(y, t, it, ds, res, stability), it
+
+    def _predict(self, p: BranchPoint, y0: np.ndarray, ds: float) -> np.ndarray:
+        """The predictor of a step ``ds`` from ``p`` (at ``y0``): the cubic Hermite
+        extrapolation of the last step of the branch (the points and unit tangents at its
+        ends, parametrised by the chord length), else the tangent ``y0 + ds t``.
+
+        The tangent predictor is off the curve by ``kappa ds^2 / 2``; the cubic by
+        ``O(ds^4)``, which leaves the corrector one Newton step on most steps of a smooth
+        branch instead of two (the corrector's equations, the tolerance and so the
+        converged points' accuracy are the same either way). It stays the tangent when
+        the step before turned by more than ``max_angle / 2`` (a kink, such as a grazing,
+        or a point just after one: the cubic would extrapolate across it) or when the
+        cubic departs from the tangent line by more than ``max_angle / 4 * ds``."""
+        y_lin = y0 + ds * p.tangent
+        i = p.index
+        if i < 1 or i >= len(self.points) or self.points[i] is not p:
+            return y_lin  # the branch's first point, or a trial point off the list
+        prev = self.points[i - 1]
+        if self._dot(p.tangent, prev.tangent) < np.cos(0.5 * self.options.max_angle):
+            return y_lin
+        y1 = np.concatenate([prev.A, [prev.lam]])
+        d = y0 - y1
+        h = np.sqrt(self._dot(d, d))
+        if not h > 0.0:
+            return y_lin
+        # Hermite basis on [prev, p] = [0, 1], evaluated past p at 1 + ds / h
+        x = 1.0 + ds / h
+        x2 = x * x
+        x3 = x2 * x
+        y = ((2.0 * x3 - 3.0 * x2 + 1.0) * y1 + ((x3 - 2.0 * x2 + x) * h) * prev.tangent
+             + (3.0 * x2 - 2.0 * x3) * y0 + ((x3 - x2) * h) * p.tangent)
+        dev = y - y_lin
+        if self._dot(dev, dev) > (0.25 * self.options.max_angle * ds) ** 2:
+            return y_lin
+        return y
 
     def start(self) -> BranchPoint:
         """Solve at fixed ``lam0`` from ``A0`` and build the initial tangent."""
