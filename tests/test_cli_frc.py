@@ -88,6 +88,17 @@ def test_frc_gear_pair_family_and_linear_overlay(tmp_path):
     assert r["stable"] == ""
 
 
+def test_frc_family_stop_in_each_curves_frequency(tmp_path, capsys):
+    # f0 > 0 moves a gear pair's base frequency from the mesh (W = 20 omega) to the
+    # rotation (W = omega): each curve's stop is said by its own map
+    code = main(["frc", "--preset", "paper", "--family", "f0=0,0.5", "--from", "0.3", "--to",
+                 "0.31", "--harmonics", "8", "--no-stability", "--out", str(tmp_path / "f")])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "branch 0: reached the end of the range, W = 6.2 (omega = 0.31)" in out
+    assert "branch 1: reached the end of the range, W = 0.31 (omega = 0.31)" in out
+
+
 def test_frc_parameter_continuation_has_leading_column(tmp_path):
     out = tmp_path / "par"
     code = main(["frc", "--preset", "table1", "--set", "f0=0", "--param", "c0", "--omega",

@@ -123,6 +123,9 @@ class CurveResult:
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)  # e.g. a period-2 switch that failed
     at_rows: list[dict] = field(default_factory=list)  # the solutions at options.at
+    #: the curve's omega <-> W map (a family value may move the base frequency: f0 > 0 on a
+    #: gear pair puts it at the rotation), set when the curve is traced
+    fmap: Any = None
 
 
 # -- the result ---------------------------------------------------------------------------------
@@ -342,9 +345,10 @@ class FrequencyResponse(Outcome):
     def identity(self) -> dict[str, Any]:
         return study_identity(self.problem, self.options)
 
-    def _stop_text(self, reason: str) -> str:
+    def _stop_text(self, reason: str, fmap: Any = None) -> str:
         """A stop reason in the user's parameter: the driver's ``lam`` is ``W`` on a
-        frequency curve, the parameter itself otherwise."""
+        frequency curve (``omega`` by the curve's map ``fmap``, else the problem's), the
+        parameter itself otherwise."""
         m = re.search(r"reached lam = (\S+)$", reason)
         if m is None:
             return reason
@@ -354,7 +358,7 @@ class FrequencyResponse(Outcome):
             return reason
         if self.options.param == "omega":
             text = f"reached the end of the range, W = {lam:.8g} (omega = " \
-                   f"{self.problem.frequency.omega(lam):.8g})"
+                   f"{(fmap or self.problem.frequency).omega(lam):.8g})"
         else:
             text = f"reached the end of the range, {self.options.param} = {lam:.8g}"
         return reason[:m.start()] + text
@@ -368,7 +372,7 @@ class FrequencyResponse(Outcome):
                  f"computation" + (f" (resumed: {self.restored_points} saved points reused, "
                                    f"{self.computed_points} computed)"
                                    if self.restored_points else "")]
-        lines += [f"  stopped: {self._stop_text(r)}" for r in self.stop_reasons]
+        lines += [f"  stopped: {self._stop_text(c.stop_reason, c.fmap)}" for c in self.curves]
         lines += [f"  {n}" for c in self.curves for n in c.notes]
         for j in self.jumps:
             lines.append(f"  {j['kind']} at {o.param} = {j['at']:.6g}"
@@ -640,6 +644,7 @@ class _Study:
             extra["ds_max"] = max(o.max_step, o.step or 0)
         copt = default_options(lam_from, lam_to, tol=max(self.hb_options.tol, 1e-10),
                                max_points=o.max_points, **extra)
+        curve.fmap = fmap
         ctx = {"fmap": fmap, "to_omega": to_omega, "curve": curve}
         try:
             branch = self._trace(curve, system, W, fixed, lam_from, lam_to, copt, ctx)
