@@ -137,3 +137,28 @@ def test_plot_rejects_a_folder_that_is_not_a_run(tmp_path, capsys):
     assert main(["plot", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "run.json" in err[0]
+
+
+def test_family_labels_at_close_peaks_do_not_overprint():
+    """Three curves peaking at nearly one point (a family): their labels are stacked, none
+    overlaps another, and all lie inside the axes."""
+    from geardyn.plots.frc import frc_figure
+
+    w = np.linspace(0.2, 0.42, 200)
+    curves = [{"omega": w, "amplitude": a / (1 + 400 * (w - 0.348) ** 2),
+               "stable": np.ones(w.size), "impact": np.array(["double_sided"] * w.size)}
+              for a in (13.3, 13.5, 13.7)]
+    fig = frc_figure(curves, labels=["f0 = 0.5", "f0 = 1.0", "f0 = 2.0"])
+    ax = fig.axes[0]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    texts = [t for t in ax.texts if t.get_text().startswith("f0 = ")]
+    from matplotlib.text import Text
+
+    boxes = [Text.get_window_extent(t, renderer) for t in texts]  # the text, not its leader
+    assert len(boxes) == 3
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    frame = ax.get_window_extent(renderer)
+    assert all(frame.y0 <= b.y0 and b.y1 <= frame.y1 for b in boxes)

@@ -62,6 +62,9 @@ def test_frc_shooting_finds_the_hb_folds_and_the_same_coexisting_solutions(tmp_p
     assert main([*base, "--out", str(a)]) == 0
     assert main([*base, "--solver", "shooting", "--out", str(b)]) == 0
     fold = {}
+    titles = {d: json.loads((d / "points.json").read_text())["plot"]["title"] for d in (a, b)}
+    assert titles[a].endswith("15 harmonics")  # shooting has no harmonic basis to name
+    assert titles[b].endswith("shooting (exact orbits)")
     for d in (a, b):
         pts = json.loads((d / "points.json").read_text())["special_points"]
         fold[d] = sorted(s["omega"] for s in pts if s["kind"] == "fold")

@@ -32,6 +32,7 @@ def frc_figure(
     fig = _figure((7.5, 5))
     ax = fig.subplots()
     seen = set()
+    peaks: list[tuple[float, float, str]] = []  # each labelled curve's peak: (x, y, label)
     linestyles = ["-", "-", "-", "-"]
     for k, c in enumerate(curves):
         xs = np.asarray(c[x], dtype=float)
@@ -57,10 +58,10 @@ def frc_figure(
                 ax.plot(xs[seg], amp[seg], linestyles[k % 4] if stable[start] else "--",
                         color=color, lw=1.8 if stable[start] else 1.2, label=lab)
                 start = i
-        if label is not None:
-            j = int(np.argmax(amp))
-            ax.annotate(label, (xs[j], amp[j]), textcoords="offset points", xytext=(4, 4),
-                        fontsize=8)
+        if label is not None and xs.size:
+            j = int(np.nanargmax(amp))
+            peaks.append((float(xs[j]), float(amp[j]), label))
+    _label_peaks(ax, peaks)
     marked = set()
     for sp in special:
         marker, name = SPECIAL_MARKERS.get(sp["kind"], ("o", sp["kind"]))
@@ -76,6 +77,34 @@ def frc_figure(
     _title(ax, title)
     return fig
 
+
+
+def _label_peaks(ax, peaks: Sequence[tuple[float, float, str]]) -> None:
+    """Each curve's label at its peak. Labels whose peaks lie close together (a family's
+    curves often peak at nearly one point) are stacked upward, each tied to its peak by a
+    thin leader, instead of overprinted; the axes grow to hold the stack."""
+    if not peaks:
+        return
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    sx, sy = max(x1 - x0, 1e-300), max(y1 - y0, 1e-300)
+    step = 0.045  # one label line, in axes fractions
+    placed: list[tuple[float, float]] = []  # label positions (axes fractions)
+    spots = []
+    for x, y, label in sorted(peaks, key=lambda p: p[1]):
+        fx, fy = (x - x0) / sx, (y - y0) / sy + 0.015
+        rank = 0
+        while any(abs(fx - px) < 0.12 and abs(fy + step * rank - py) < 0.8 * step
+                  for px, py in placed):
+            rank += 1
+        placed.append((fx, fy + step * rank))
+        spots.append((x, y, label, rank, fy + step * rank))
+    top = max(p[4] for p in spots) + step
+    if top > 1.0:
+        ax.set_ylim(y0, y0 + top * sy)
+    for x, y, label, rank, fy in spots:
+        leader = dict(arrowstyle="-", lw=0.5, color="0.4") if rank else None
+        ax.annotate(label, (x, y), xytext=(x + 0.006 * sx, y0 + fy * sy), textcoords="data",
+                    fontsize=8, arrowprops=leader)
 
 
 def figure(cols: dict[str, list], points: dict):

@@ -282,14 +282,17 @@ class FrequencyResponse(Outcome):
 
     def title(self) -> str:
         problem, o = self.problem, self.options
+        # shooting has no harmonic basis: the title names the method instead
+        how = (f"{problem.n_harmonics} harmonics" if o.solver == "hb"
+               else "shooting (exact orbits)")
         if problem.pair is not None:
             p = problem.pair
             varied = {o.family[0] if o.family else None, o.param}
             shown = ", ".join(f"{k} = {getattr(p, k):g}" for k in ("c0", "e0", "f0")
                               if k not in varied)
             name = f"preset {problem.preset}" if problem.preset else "gear pair"
-            return f"{name}: {shown}, b/bc = {p.b / p.bc:g}, {problem.n_harmonics} harmonics"
-        return f"generic system, {problem.n_harmonics} harmonics"
+            return f"{name}: {shown}, b/bc = {p.b / p.bc:g}, {how}"
+        return f"generic system, {how}"
 
     # -- output ---------------------------------------------------------------------------
     def dataset_spec(self, attrs: dict | None = None) -> Any:
