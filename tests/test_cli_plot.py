@@ -162,3 +162,20 @@ def test_family_labels_at_close_peaks_do_not_overprint():
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
     frame = ax.get_window_extent(renderer)
     assert all(frame.y0 <= b.y0 and b.y1 <= frame.y1 for b in boxes)
+
+
+def test_a_long_waveform_title_is_wrapped_inside_the_figure():
+    """The solution figure's title (frequencies, parameters, solver and residual) is wrapped
+    to the figure's width, not clipped at both ends."""
+    import geardyn as g
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = g.studies.solve(g.problem("table1"), 0.3, solver="shooting").figure()
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    from matplotlib.text import Text
+
+    title = next(t for t in fig.findobj(Text) if t.get_text() == fig.get_suptitle())
+    assert all(len(line) <= 96 for line in title.get_text().splitlines())
+    box, frame = title.get_window_extent(renderer), fig.bbox
+    assert frame.x0 <= box.x0 and box.x1 <= frame.x1

@@ -74,7 +74,9 @@ def save(fig, path: str | Path) -> Path:
 
 def _title(fig_or_ax, title: str | None) -> None:
     if title:
-        fig_or_ax.set_title(title, fontsize=9)
+        from geardyn.plots.titles import wrap_title
+
+        fig_or_ax.set_title(wrap_title(title, 100), fontsize=9)
 
 
 def schedule(out, figures, name: str, builder, *args, **kwargs):

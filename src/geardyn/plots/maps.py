@@ -9,6 +9,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from geardyn.plots import REGIME_STYLE, _figure
+from geardyn.plots.titles import wrap_title
 
 #: colour of each motion class of the chart
 CLASS_COLORS = {
@@ -130,7 +131,7 @@ def draw_map(cells: Mapping[str, Sequence] | None, curves: Mapping[str, Sequence
         fig.legend(handles=lines, loc="outside lower center", ncol=min(6, len(lines)),
                    fontsize="small")
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(wrap_title(title), fontsize=10)
     return fig
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from geardyn.io.config import Problem
 from geardyn.io.results import element_names
 from geardyn.plots import import_matplotlib
+from geardyn.plots.titles import wrap_title
 
 
 def waveform_figure(problem: Problem, sol: Any, omega: float,
@@ -50,7 +51,7 @@ def waveform_figure(problem: Problem, sol: Any, omega: float,
     ax_q.grid(True, alpha=0.3)
     ax_q.set_xlabel("tau = w0 t [dimensionless]" if problem.is_gear_pair
                     else "tau [dimensionless]")
-    fig.suptitle(figure_title(problem, sol, omega), fontsize="medium")
+    fig.suptitle(wrap_title(figure_title(problem, sol, omega)), fontsize="medium")
     return fig
 
 
