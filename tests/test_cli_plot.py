@@ -167,8 +167,9 @@ def test_family_labels_at_close_peaks_do_not_overprint():
 def test_a_long_waveform_title_is_wrapped_inside_the_figure():
     """The solution figure's title (frequencies, parameters, solver and residual) is wrapped
     to the figure's width, not clipped at both ends."""
-    import geardyn as g
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    import geardyn as g
 
     fig = g.studies.solve(g.problem("table1"), 0.3, solver="shooting").figure()
     renderer = FigureCanvasAgg(fig).get_renderer()
