@@ -118,6 +118,8 @@ def test_frc_parameter_continuation_has_leading_column(tmp_path):
      "--param nonsense: unknown gear parameter"),
     (["--family", "c0=a,b", "--from", "0.5", "--to", "1"],
      "--family: values must be numbers"),
+    (["--from", "0.3", "--to", "0.31", "--at", "0.305,0.5"],
+     "--at 0.5: must lie in the traced range --from 0.3 .. --to 0.31"),
 ])
 def test_frc_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "bad"

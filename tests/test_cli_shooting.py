@@ -56,11 +56,14 @@ def test_shooting_on_a_time_varying_stiffness_is_a_one_line_error(tmp_path, caps
     assert "--solver hb" in err[0] and not out.exists()
 
 
-def test_frc_shooting_finds_the_hb_folds_and_the_same_coexisting_solutions(tmp_path):
+def test_frc_shooting_finds_the_hb_folds_and_the_same_coexisting_solutions(tmp_path, capsys):
     a, b = tmp_path / "hb", tmp_path / "sh"
     base = ["frc", "--preset", "paper", "--from", "0.2", "--to", "0.45", "--at", "0.3"]
     assert main([*base, "--out", str(a)]) == 0
     assert main([*base, "--solver", "shooting", "--out", str(b)]) == 0
+    # both runs say what they found there (the rows of at.csv, checked below)
+    assert capsys.readouterr().out.count(
+        "at omega = 0.3: 3 solution(s) on the traced curves, 2 stable") == 2
     fold = {}
     titles = {d: json.loads((d / "points.json").read_text())["plot"]["title"] for d in (a, b)}
     assert titles[a].endswith("15 harmonics")  # shooting has no harmonic basis to name

@@ -98,7 +98,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 #: the option names of the study's inputs, for its error messages
 OPTION_NAMES = {"start": "--from", "stop": "--to", "param": "--param", "omega": "--omega",
                 "family": "--family", "max_points": "--max-points", "step": "--step",
-                "max_step": "--max-step", "solver": "--solver"}
+                "max_step": "--max-step", "solver": "--solver", "at": "--at"}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -49,7 +49,7 @@ COLUMNS = ("omega", "omega_mesh", "amplitude", "q_max", "q_min", "q_mean", "rms_
 #: default names of the inputs in error messages (the command line passes its options')
 NAMES = {"start": "start", "stop": "stop", "param": "param", "omega": "omega",
          "family": "family", "max_points": "max_points", "step": "step",
-         "max_step": "max_step", "solver": "solver"}
+         "max_step": "max_step", "solver": "solver", "at": "at"}
 
 
 # -- options ----------------------------------------------------------------------------------
@@ -380,6 +380,11 @@ class FrequencyResponse(Outcome):
         for j in self.jumps:
             lines.append(f"  {j['kind']} at {o.param} = {j['at']:.6g}"
                          + ("" if j["located"] else " (bracketed)"))
+        for v in o.at:  # the coexisting solutions found at each value (at.csv)
+            found = [r for c in self.curves for r in c.at_rows if r.get(o.param) == v]
+            stable = sum(1 for r in found if r.get("stable") is True)
+            lines.append(f"  at {o.param} = {v:g}: {len(found)} solution(s) on the traced "
+                         f"curves, {stable} stable" + ("" if found else " (none crossed)"))
         return lines
 
 
@@ -441,6 +446,12 @@ def check_options(problem: Any, o: FRCOptions, names: dict[str, str]) -> None:
         v = getattr(o, name)
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ConfigError(f"{n[name]}: must be a finite number > 0 (got {v!r})")
+    lo, hi = min(o.start, o.stop), max(o.start, o.stop)
+    for v in o.at:
+        # the traced curves stop at the range's ends: a value outside it is never crossed
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ConfigError(f"{n['at']} {v:g}: must lie in the traced range {n['start']} "
+                              f"{o.start:g} .. {n['stop']} {o.stop:g}")
 
 
 def curve_specs(o: FRCOptions) -> list[CurveSpec]:
