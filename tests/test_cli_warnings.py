@@ -61,3 +61,14 @@ def test_undamped_time_integration_warns_and_still_runs(tmp_path, capsys):
     found = warnings_of(capsys)
     assert len(found) == 1 and found[0].startswith("damping: the system is undamped")
     assert (out / "timeseries.csv").is_file()
+
+
+@pytest.mark.parametrize("solver,expected", [
+    ("shooting", ["--method aft: selects the harmonic-balance dead-zone projection; "
+                  "--solver shooting integrates the exact flow and does not use it"]),
+    ("hb", []),
+])
+def test_method_with_shooting_warns_that_it_is_unused(tmp_path, capsys, solver, expected):
+    assert main(["solve", "--preset", "paper", "--omega", "0.3", "--solver", solver,
+                 "--method", "aft", "--out", str(tmp_path / "s")]) == 0
+    assert warnings_of(capsys) == expected

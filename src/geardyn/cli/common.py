@@ -371,6 +371,17 @@ def check_solver(problem: Problem) -> None:
                          f"{N} harmonics (got {s.aft_samples})")
 
 
+def warn_unused_by_shooting(args: argparse.Namespace, shooting: bool) -> None:
+    """``--method`` with shooting: one warning line (it selects the harmonic-balance
+    dead-zone projection; shooting integrates the exact flow and does not use it)."""
+    import warnings
+
+    if shooting and getattr(args, "method", None) is not None:
+        warnings.warn(f"--method {args.method}: selects the harmonic-balance dead-zone "
+                      f"projection; --solver shooting integrates the exact flow and does not "
+                      f"use it", RiskWarning, stacklevel=2)
+
+
 def warn_risky(problem: Problem, *, harmonic_balance: bool = True) -> None:
     """Issue each of :func:`risk_messages` as a :class:`RiskWarning` (one stderr line each)."""
     import warnings

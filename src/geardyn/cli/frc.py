@@ -112,6 +112,7 @@ def _run(args: argparse.Namespace, figures) -> int:
 
     problem = common.resolve_problem(args, solver={"solver": args.solver})
     common.warn_risky(problem, harmonic_balance=problem.solver.solver == "hb")
+    common.warn_unused_by_shooting(args, problem.solver.solver == "shooting")
     options = FRCOptions(args.start, args.stop, args.param, args.omega,
                          (args.family[0], tuple(args.family[1])) if args.family else None,
                          args.compare_linear, args.period_doubling, args.max_points,

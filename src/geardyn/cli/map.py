@@ -129,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     problem = common.resolve_problem(args)
     common.warn_risky(problem, harmonic_balance=args.solver.strip() == "hb")
+    common.warn_unused_by_shooting(args, args.solver.strip() == "shooting")
     o = resolve_options(problem, options(args))
     check_options(problem, o, OPTION_NAMES)  # before the output folder is touched
     identity = {"map": o.identity(), "preset": problem.preset, "problem": problem.document}

@@ -63,6 +63,7 @@ def _run(args: argparse.Namespace, figures) -> int:
     problem = common.resolve_problem(args, solver={"samples": args.samples,
                                                    "solver": args.solver})
     common.warn_risky(problem, harmonic_balance=problem.solver.solver == "hb")
+    common.warn_unused_by_shooting(args, problem.solver.solver == "shooting")
     omega, _, _ = checked_frequency(args, problem)
     if problem.solver.solver == "shooting":  # bad input fails before the folder is made
         from geardyn.integrate.exact import require_time_invariant
