@@ -88,20 +88,18 @@ def _label_peaks(ax, peaks: Sequence[tuple[float, float, str]]) -> None:
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     sx, sy = max(x1 - x0, 1e-300), max(y1 - y0, 1e-300)
     step = 0.045  # one label line, in axes fractions
-    placed: list[tuple[float, float]] = []  # label positions (axes fractions)
-    spots = []
+    spots: list[tuple[float, float, str, int, float, float]] = []  # x, y, label, rank, fx, fy
     for x, y, label in sorted(peaks, key=lambda p: p[1]):
         fx, fy = (x - x0) / sx, (y - y0) / sy + 0.015
         rank = 0
-        while any(abs(fx - px) < 0.12 and abs(fy + step * rank - py) < 0.8 * step
-                  for px, py in placed):
+        while any(abs(fx - s[4]) < 0.12 and abs(fy + step * rank - s[5]) < 0.8 * step
+                  for s in spots):
             rank += 1
-        placed.append((fx, fy + step * rank))
-        spots.append((x, y, label, rank, fy + step * rank))
-    top = max(p[4] for p in spots) + step
+        spots.append((x, y, label, rank, fx, fy + step * rank))
+    top = max(s[5] for s in spots) + step
     if top > 1.0:
         ax.set_ylim(y0, y0 + top * sy)
-    for x, y, label, rank, fy in spots:
+    for x, y, label, rank, _, fy in spots:
         leader = dict(arrowstyle="-", lw=0.5, color="0.4") if rank else None
         ax.annotate(label, (x, y), xytext=(x + 0.006 * sx, y0 + fy * sy), textcoords="data",
                     fontsize=8, arrowprops=leader)

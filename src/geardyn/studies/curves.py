@@ -124,7 +124,8 @@ class CurveResult:
     notes: list[str] = field(default_factory=list)  # e.g. a period-2 switch that failed
     at_rows: list[dict] = field(default_factory=list)  # the solutions at options.at
     #: the curve's omega <-> W map (a family value may move the base frequency: f0 > 0 on a
-    #: gear pair puts it at the rotation), set when the curve is traced
+    #: gear pair puts it at the rotation), set when the curve is traced; what its rows, stop
+    #: line and solutions at given values are converted by
     fmap: Any = None
 
 
@@ -659,7 +660,7 @@ class _Study:
         copt = default_options(lam_from, lam_to, tol=max(self.hb_options.tol, 1e-10),
                                max_points=o.max_points, **extra)
         curve.fmap = fmap
-        ctx = {"fmap": fmap, "to_omega": to_omega, "curve": curve}
+        ctx = {"to_omega": to_omega, "curve": curve}
         try:
             branch = self._trace(curve, system, W, fixed, lam_from, lam_to, copt, ctx)
         except ConvergenceError as exc:
@@ -758,7 +759,7 @@ class _Study:
             resume = {k: st[k] for k in ("points", "special_points", "next_ds",
                                          "stop_reason", "direction", "reference_index")}
         n_special = [len(st["special_points"]) if st else 0]
-        fmap, to_omega = ctx["fmap"], ctx["to_omega"]
+        fmap, to_omega = ctx["curve"].fmap, ctx["to_omega"]
 
         def on_state(cont, p):
             omega = to_omega(p.lam) if o.param == "omega" else o.omega
@@ -846,7 +847,7 @@ class _Study:
         """Every crossing of the curve's branches with the values of ``options.at``."""
         from geardyn.analysis.measures import solution_row
 
-        o, fmap = self.o, ctx["fmap"]
+        o, fmap = self.o, curve.fmap
         dte = self.problem.gear.dte_scale if self.problem.gear is not None else None
         for value in o.at:
             lam = fmap.base(value) if o.param == "omega" else value
@@ -868,7 +869,7 @@ class _Study:
 
     def _collect(self, curve: CurveResult, br, branch_id: str, period: int, ctx: dict) -> None:
         o = self.o
-        fmap, to_omega = ctx["fmap"], ctx["to_omega"]
+        fmap, to_omega = ctx["curve"].fmap, ctx["to_omega"]
         for sp in br.special_points:
             d = sp.as_dict()
             d["omega"] = to_omega(sp.lam) if o.param == "omega" else o.omega
