@@ -11,6 +11,12 @@ compilation for every command. Each command's own work is small (a few points, a
 so that the difference is the compilation. ``run.json compile_s``: what the command's own
 process says it spent compiling (:mod:`geardyn.jit`; a sweep's worker processes compile on
 their own, so it is smaller there). ``--quick``: four commands only.
+
+The install compiles the kernels ahead of time (:mod:`geardyn.aot`), so a first run normally
+compiles only what the extensions do not cover. ``--jit`` times an installation without them
+(``GEARDYN_AOT=0``: every kernel JIT-compiled on first use, as before). The section "ahead-of-
+time build" times what the install pays instead: each unit's extension built alone in a fresh
+process with an empty JIT cache (``--no-build`` skips it).
 """
 
 from __future__ import annotations
@@ -56,10 +62,12 @@ QUICK = ("solve table1 (HB, 300 harmonics)", "frc paper", "simulate --method exa
          "bifurcation (exact)")
 
 
-def first_and_second(geardyn: list[str], args: list[str], root: Path) -> dict:
+def first_and_second(geardyn: list[str], args: list[str], root: Path, jit: bool = False) -> dict:
     """Wall and CPU time of the command on an empty JIT cache, then on the cache it filled."""
     cache = Path(tempfile.mkdtemp(prefix="jit-", dir=root))
     env = {"NUMBA_CACHE_DIR": str(cache), "GEARDYN_FIGURE_WORKER": "0"}
+    if jit:
+        env["GEARDYN_AOT"] = "0"
     cmd = [*geardyn, *args, "--out", str(root / "out"), "--force"]
     cold, cold_cpu = run_once(cmd, env)
     told = _told_compile(root / "out")
@@ -84,16 +92,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="four commands only")
     ap.add_argument("--json", action="store_true", help="also print one JSON result line")
     ap.add_argument("--geardyn", metavar="PATH", help="the geardyn executable to time")
+    ap.add_argument("--jit", action="store_true",
+                    help="without the ahead-of-time kernels (GEARDYN_AOT=0)")
+    ap.add_argument("--no-build", action="store_true", help="skip timing the extensions' build")
     args = ap.parse_args(argv)
     geardyn = console_script(args.geardyn)
     print(header("bench_firstrun"))
+    from geardyn import aot
+
+    built = [u for u in aot.UNITS if aot.available(u)]
+    kinds = ("JIT only (GEARDYN_AOT=0)" if args.jit else
+             f"ahead-of-time extensions of {', '.join(built) or 'no unit'} (the rest JIT)")
+    print(f"\nkernels: {kinds}")
     rows = []
     with tempfile.TemporaryDirectory(prefix="firstrun-") as tmp:
         for name, cmd in COMMANDS:
             if args.quick and name not in QUICK:
                 continue
             load0 = load_average()
-            r = first_and_second(geardyn, cmd, Path(tmp))
+            r = first_and_second(geardyn, cmd, Path(tmp), jit=args.jit)
             rows.append({"name": name, "command": "geardyn " + " ".join(cmd),
                          "load_before": load0, "load_after": load_average(), **r})
     print("\n### First run (empty JIT cache) against the second (its cache)\n")
@@ -110,9 +127,39 @@ def main(argv: list[str] | None = None) -> int:
         print(f"- {r['name']}: `{r['command']}`")
     worst = max(rows, key=lambda r: r["compile_s"])
     print(f"\nlargest compilation: {worst['name']}, {worst['compile_s']:.1f} s")
+    builds = {} if args.no_build else build_times()
+    if builds:
+        print("\n### Ahead-of-time build (what the install pays; each unit alone, empty JIT "
+              "cache)\n")
+        print("| unit | extension | build [s] |")
+        print("|---|---|---|")
+        for unit, seconds in builds.items():
+            print(f"| {unit} | `{aot.UNITS[unit][1]}` | {seconds:.1f} |")
+        print(f"| all | | {sum(builds.values()):.1f} |")
     if args.json:
-        emit_json({"bench": "firstrun", "rows": rows, "max_compile_s": worst["compile_s"]})
+        emit_json({"bench": "firstrun", "rows": rows, "max_compile_s": worst["compile_s"],
+                   "jit_only": args.jit, "aot_units": built, "build_s": builds})
     return 0
+
+
+def build_times() -> dict[str, float]:
+    """Seconds to build each unit's extension in a fresh process with an empty JIT cache."""
+    import subprocess
+    import time
+
+    from geardyn import aot
+
+    out = {}
+    code = ("import sys, warnings; warnings.simplefilter('ignore'); "
+            "from geardyn._aot_build import make_cc; make_cc(sys.argv[1], sys.argv[2]).compile()")
+    for unit in aot.UNITS:
+        with tempfile.TemporaryDirectory(prefix="aot-") as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "cache")}
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, unit, tmp], env=env, check=True,
+                           capture_output=True)
+            out[unit] = time.perf_counter() - t
+    return out
 
 
 if __name__ == "__main__":

@@ -158,7 +158,10 @@ def import_breakdown() -> list[tuple[str, float]]:
              ("config (pydantic)", "import geardyn.io.config"),
              ("NumPy kernels (what a command runs up to 31 harmonics)",
               "import geardyn.harmonic._kernels_np"),
-             ("numba kernels, first call (cache)",
+             ("kernels compiled ahead of time, first call",
+              "import numpy as np; from geardyn import aot; k = aot.kernels('hb'); "
+              "k.to_complex(np.ones(3))"),
+            ("numba kernels, first call (cache)",
               "import numpy as np; from geardyn.harmonic import _kernels as k; "
               "a = np.eye(3); k.bordered_solve(a, np.ones(3), np.ones(3), 1.0, np.ones(4))"),
              ("matplotlib Figure + Agg", "import matplotlib.figure, "
@@ -210,11 +213,19 @@ def textbook_sweep(system, lams, n_harmonics):
 
 
 def _issue_curve(kernels_choice: str):
-    """Compute times (median of 5, after a warm-up) of the issue's curve on one kernel set,
-    with and without Floquet stability; the branch."""
+    """Compute times (median of 5, after a warm-up) of the issue's curve on one kernel set
+    (``aot``: compiled ahead of time, ``jit``: the same JIT-compiled, ``numpy``), with and
+    without Floquet stability; the branch (``None``: no extension installed)."""
+    from contextlib import nullcontext
+
+    from geardyn import aot
     from geardyn.harmonic import kernels
 
-    with threadpool_limits(1), kernels.using(kernels_choice):
+    if kernels_choice == "aot" and not aot.available("hb"):
+        return None
+    policy = "numpy" if kernels_choice == "numpy" else "numba"
+    jit = aot.jit_only("hb") if kernels_choice == "jit" else nullcontext()
+    with threadpool_limits(1), kernels.using(policy), jit:
         gs = g.GearPair(**ISSUE_SETS).to_system()
         Wa, Wb = gs.base_frequency(ISSUE_RANGE[0]), gs.base_frequency(ISSUE_RANGE[1])
         frequency_response(gs.system, Wa, Wb, HARMONICS)  # compile / load the kernels
@@ -226,8 +237,9 @@ def _issue_curve(kernels_choice: str):
 
 def main() -> None:
     quick = "--quick" in sys.argv
-    runs = {name: _issue_curve(name) for name in ("numba", "numpy")}
-    gs, t_hb, t_nostab, br = runs["numba"]
+    runs = {name: _issue_curve(name) for name in ("aot", "jit", "numpy")}
+    runs = {k: v for k, v in runs.items() if v is not None}
+    gs, t_hb, t_nostab, br = runs["aot" if "aot" in runs else "jit"]
     amp = br.amplitude()
     peaks = [gs.omega_from_base(br.lam[j]) for j in range(1, amp.size - 1)
              if amp[j] > amp[j - 1] and amp[j] > amp[j + 1]]
@@ -238,22 +250,24 @@ def main() -> None:
     print("| kernels | points | harmonics | compute (with Floquet) | compute (no stability) | "
           "peaks (omega) | impact regimes |")
     print("|---|---|---|---|---|---|---|")
-    for name, label in (("numba", "compiled (numba), once compiled"),
-                        ("numpy", "NumPy (what a command runs up to 31 harmonics)")):
-        _, th, tn, b = runs[name]
+    labels = {"aot": "compiled ahead of time (what a command runs)",
+              "jit": "JIT-compiled (numba), once compiled",
+              "numpy": "NumPy (what a command runs up to 31 harmonics without the extension)"}
+    for name, (_, th, tn, b) in runs.items():
+        label = labels[name]
         print(f"| {label} | {len(b.points)} | {HARMONICS} | {th:.3f} s | {tn:.3f} s | "
               f"{', '.join(f'{p:.3f}' for p in peaks)} | {', '.join(regimes)} |")
     print(f"\nthe two kernel sets trace the same curve (amplitudes within 1e-9): {same_curve}\n")
     print("| whole `geardyn frc` command (fresh process, 5 runs) | min | median |")
     print("|---|---|---|")
     line = ""
-    for label, env in (("default (auto: NumPy kernels), figure worker", {}),
-                       ("NumPy kernels, figure drawn in-process",
-                        {"GEARDYN_FIGURE_WORKER": "0"}),
-                       ("compiled kernels (numba start-up), figure worker",
-                        {"GEARDYN_KERNELS": "numba"}),
-                       ("compiled kernels, figure in-process (the command before)",
-                        {"GEARDYN_KERNELS": "numba", "GEARDYN_FIGURE_WORKER": "0"})):
+    for label, env in (("default (auto: compiled ahead of time), figure worker", {}),
+                       ("default, figure drawn in-process", {"GEARDYN_FIGURE_WORKER": "0"}),
+                       ("NumPy kernels, figure worker", {"GEARDYN_KERNELS": "numpy"}),
+                       ("without the extension (GEARDYN_AOT=0: auto = NumPy), figure worker",
+                        {"GEARDYN_AOT": "0"}),
+                       ("JIT kernels (GEARDYN_AOT=0, numba start-up), figure worker",
+                        {"GEARDYN_KERNELS": "numba", "GEARDYN_AOT": "0"})):
         lo, med, line = command_wall_time(env=env)
         print(f"| {label} | {lo:.2f} s | {med:.2f} s |")
     print(f"\ncommand output: `{line}`\n")
@@ -269,8 +283,9 @@ def main() -> None:
         for name, w in walls.items():
             print(f"| {name} | {min(w):.2f} s | {statistics.median(w):.2f} s | "
                   f"{statistics.median(w) / ref:.2f} |")
-        print(f"\n`geardyn {args}`, both with the figure worker and the NumPy kernels "
-              "(the default of each)\n")
+        print(f"\n`geardyn {args}`, each with its own defaults (the figure worker; "
+              "issue 4 on the NumPy kernels, today on the kernels compiled ahead of time where "
+              "installed)\n")
     print("| start-up piece (fresh process) | wall |")
     print("|---|---|")
     for name, t in import_breakdown():

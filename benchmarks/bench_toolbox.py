@@ -66,13 +66,22 @@ cos = {CASE["force"]}
 
 
 def geardyn_curve(kernels_choice: str, stability: bool = True):
-    """Median of 5 warm runs of the continuation; the branch."""
+    """Median of 5 warm runs of the continuation; the branch. ``kernels_choice``: ``aot``
+    (compiled ahead of time: what the command runs), ``jit`` (the same kernels JIT-compiled,
+    once compiled), ``numpy``."""
+    from contextlib import nullcontext
+
+    from geardyn import aot
     from geardyn.continuation.frc import frequency_response
     from geardyn.harmonic import kernels
     from geardyn.io.config import loads_config
 
     system = loads_config(TOML).system
-    with threadpool_limits(1), kernels.using(kernels_choice):
+    if kernels_choice == "aot" and not aot.available("hb"):
+        return None
+    policy = "numpy" if kernels_choice == "numpy" else "numba"
+    jit = aot.jit_only("hb") if kernels_choice == "jit" else nullcontext()
+    with threadpool_limits(1), kernels.using(policy), jit:
         def run():
             return frequency_response(system, CASE["w_from"], CASE["w_to"], CASE["nh"],
                                       stability=stability)
@@ -136,9 +145,16 @@ def main() -> None:
     args = sys.argv[1:]
     explicit = args[args.index("--pyharm-python") + 1] if "--pyharm-python" in args else None
     py = pyharm_python(explicit, "--setup" in args)
-    runs = {name: geardyn_curve(name) for name in ("numba", "numpy")}
-    t_nostab, _ = geardyn_curve("numba", stability=False)
-    _, br = runs["numba"]
+    from geardyn.harmonic import kernels
+
+    with kernels.command_defaults():  # what `geardyn frc` runs on this problem
+        command_runs = ("numpy" if kernels.uses_numpy(CASE["nh"]) else
+                        "aot" if kernels.select(CASE["nh"]).__name__.endswith("_aot") else "jit")
+    runs = {name: geardyn_curve(name) for name in ("aot", "jit", "numpy")}
+    runs = {k: v for k, v in runs.items() if v is not None}
+    fastest = "aot" if "aot" in runs else "jit"
+    t_nostab, _ = geardyn_curve(fastest, stability=False)
+    _, br = runs[fastest]
     om = np.array(br.lam)
     amp = br.amplitude()
     folds = sorted(s.omega for s in br.special_points if s.kind == "fold")
@@ -146,13 +162,14 @@ def main() -> None:
     print("| tool | stability | nonlinear force | points | warm time | per point | "
           "turning points (W) |")
     print("|---|---|---|---|---|---|---|")
-    for name, label in (("numba", "geardyn, compiled kernels"),
-                        ("numpy", "geardyn, NumPy kernels (its command, 15 harmonics)")):
-        t, b = runs[name]
+    labels = {"aot": "geardyn, compiled ahead of time", "jit": "geardyn, JIT-compiled (numba)",
+              "numpy": "geardyn, NumPy kernels"}
+    for name, (t, b) in runs.items():
+        label = labels[name] + (" (its command)" if name == command_runs else "")
         print(f"| {label} | Floquet at every point, events located | exact integrals | "
               f"{len(b.points)} | {t:.3f} s | {1e3 * t / len(b.points):.2f} ms | "
               f"{', '.join(f'{f:.4f}' for f in folds)} (located) |")
-    print(f"| geardyn, compiled kernels | none | exact integrals | {len(br.points)} | "
+    print(f"| {labels[fastest]} | none | exact integrals | {len(br.points)} | "
           f"{t_nostab:.3f} s | {1e3 * t_nostab / len(br.points):.2f} ms | |")
     if py is None:
         print("\npyHarm: no environment (run with --setup, or --pyharm-python PATH); "
@@ -166,17 +183,16 @@ def main() -> None:
           f"{', '.join(f'{f:.4f}' for f in turns)} (nearest computed points) |")
     inside = (om_p >= CASE["w_from"]) & (om_p <= CASE["w_to"])  # pyHarm's last step overshoots
     d = curve_distance(om_p[inside], amp_p[inside], om, amp)
-    t_np = runs["numpy"][0]
     print(f"\npyHarm's first run (numba compilation included): {ph['first_operate_s']:.2f} s; "
           f"its warm runs: {', '.join(f'{t:.3f}' for t in ph['warm_operate_s'])} s")
     print(f"\ndistance of pyHarm's {int(inside.sum())} points in the range from geardyn's curve "
           f"(fraction of the plot; AFT sampling of the kinked force against exact "
           f"integrals): median {np.median(d):.1e}, max {d.max():.1e}")
-    print(f"\ntime ratio pyHarm (no stability) / geardyn (with Floquet): "
-          f"{ph['operate_s'] / runs['numba'][0]:.1f}x (compiled), "
-          f"{ph['operate_s'] / t_np:.1f}x (NumPy); per point "
-          f"{(ph['operate_s'] / ph['points']) / (runs['numba'][0] / len(br.points)):.1f}x "
-          f"(compiled)")
+    ratios = ", ".join(f"{ph['operate_s'] / t:.1f}x ({labels[k].removeprefix('geardyn, ')})"
+                       for k, (t, _) in runs.items())
+    print(f"\ntime ratio pyHarm (no stability) / geardyn (with Floquet): {ratios}; the "
+          f"command runs {labels[command_runs].removeprefix('geardyn, ')}: "
+          f"{ph['operate_s'] / runs[command_runs][0]:.1f}x")
 
 
 if __name__ == "__main__":

@@ -210,19 +210,29 @@ def test_whole_solution_and_floquet_multipliers_agree_between_kernels():
     assert r1 == r2
 
 
-def test_selection_rule_and_overrides(monkeypatch):
+@pytest.mark.parametrize("compiled_ahead", [True, False])
+def test_selection_rule_and_overrides(monkeypatch, compiled_ahead):
+    from geardyn import aot
+
     monkeypatch.delenv(kernels.ENV, raising=False)
-    assert kernels.select(3) is kb  # the library: compiled, whatever the size
+    if compiled_ahead:
+        kc = aot.kernels("hb")
+        assert kc is not None, "the compiled extension is missing or stale: pip install -e ."
+    else:  # an installation without it (no C compiler, an edited kernel): the JIT module
+        monkeypatch.setitem(aot._loaded, "hb", None)
+        kc = kb
+    assert kernels.select(3) is kc  # the library: compiled, whatever the size
     with kernels.command_defaults():  # a console command: auto
         assert kernels.policy() == "auto"
-        assert kernels.select(kernels.NUMPY_MAX_HARMONICS) is kp
-        assert kernels.select(kernels.NUMPY_MAX_HARMONICS + 1) is kb
+        # with the extension there is no start-up to spare: compiled at every size
+        assert kernels.select(kernels.NUMPY_MAX_HARMONICS) is (kc if compiled_ahead else kp)
+        assert kernels.select(kernels.NUMPY_MAX_HARMONICS + 1) is kc
         with kernels.using("numba"):  # e.g. the paper pipeline around its stages
             with kernels.command_defaults():  # a stage run by main() keeps it
-                assert kernels.select(3) is kb
+                assert kernels.select(3) is kc
             with kernels.using("numpy"):
                 assert kernels.select(500) is kp
-    assert kernels.select(3) is kb
+    assert kernels.select(3) is kc
     monkeypatch.setenv(kernels.ENV, "numpy")
     assert kernels.select(300) is kp
     with kernels.command_defaults():  # the environment variable wins over auto

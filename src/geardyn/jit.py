@@ -1,6 +1,8 @@
-"""Compilation notices. The numba kernels compile on their first call on a machine (a fresh
-clone, an empty ``NUMBA_CACHE_DIR``: 2 to 30 s for a command) and load from numba's on-disk
-cache afterwards. A program that wants to say so (the console commands do, on a terminal)
+"""Compilation notices. The install compiles the kernels the library calls ahead of time
+(:mod:`geardyn.aot`); a kernel it does not cover (an installation without a C compiler, an
+edited kernel source, ``GEARDYN_AOT=0``) compiles on its first call on a machine (an empty
+``NUMBA_CACHE_DIR``: 2 to 30 s for a command) and loads from numba's on-disk cache
+afterwards. A program that wants to say so (the console commands do, on a terminal)
 registers a callback with :func:`on_compilation`. The modules that compile kernels call
 :func:`watch` after they import numba, so nothing here imports numba: a command that never
 loads it pays nothing.

@@ -30,14 +30,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from geardyn import jit
+from geardyn import aot
 from geardyn.analysis.poincare import AttractorRecord
 from geardyn.errors import require
 from geardyn.harmonic.solution import classify_impact
 
-jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
+#: the compiled kernel of the period test (ahead of time where installed: :mod:`geardyn.aot`)
+_K = aot.lazy("analysis")
 
 MOTIONS = ("periodic", "quasi-periodic", "chaotic")
 
@@ -124,30 +124,9 @@ def motion_scale(samples: np.ndarray) -> float:
 def return_distances(points: np.ndarray, max_period: int) -> np.ndarray:
     """``d[n-1] = max_k |z_{k+n} - z_k|_inf`` over the second half of the points, n = 1..max."""
     z = np.ascontiguousarray(points, dtype=float)
-    return _return_distances(z.reshape(z.shape[0], -1), int(max_period))
+    return _K.return_distances(z.reshape(z.shape[0], -1), int(max_period))
 
 
-@njit(cache=True)
-def _return_distances(z: np.ndarray, max_period: int) -> np.ndarray:
-    # one pass per shift (a NumPy slice per shift costs more than its arithmetic here: a
-    # chart classifies tens of thousands of records)
-    P, c = z.shape
-    start = P // 2
-    out = np.full(max_period, np.inf)
-    for n in range(1, max_period + 1):
-        if start + n >= P:
-            break
-        d = 0.0
-        nan = False
-        for k in range(start, P - n):
-            for j in range(c):
-                v = abs(z[k + n, j] - z[k, j])
-                if v > d:
-                    d = v
-                elif not v == v:
-                    nan = True
-        out[n - 1] = np.nan if nan else d
-    return out
 
 
 def detect_period(points: np.ndarray, max_period: int, tol: float) -> tuple[int | None, int,

@@ -222,7 +222,7 @@ def timing(compute_s: float | None = None) -> dict[str, Any]:
     import platform
     import time
 
-    from geardyn import jit
+    from geardyn import aot, jit
     from geardyn.harmonic import kernels
 
     out: dict[str, Any] = {"command_s": (time.perf_counter() - COMMAND_START[-1]
@@ -241,6 +241,8 @@ def timing(compute_s: float | None = None) -> dict[str, Any]:
     out["machine"] = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
                       "platform": platform.platform()}
     out["kernels"] = kernels.policy()
+    # which kernel units ran compiled ahead of time (the rest, if used, JIT: geardyn.aot)
+    out["kernels_ahead_of_time"] = aot.loaded()
     return out
 
 

@@ -11,12 +11,17 @@ Two implementations with the same functions and results equal to round-off:
 
 Policies (:data:`CHOICES`): ``numba`` and ``numpy`` pin one; ``auto`` picks by the number
 of harmonics ``N`` of the basis, NumPy up to :data:`NUMPY_MAX_HARMONICS` and numba above.
-The library runs ``numba`` (a session that traces many curves or integrates in time pays
-numba's start-up once and then runs fastest); a console command runs ``auto``
-(:func:`command_defaults`, entered by :func:`geardyn.cli.main.main`): a short command such
-as ``geardyn frc`` on a 2-DOF pair then never loads numba. Either way the choice depends on
-the policy and the problem alone, never on what the process has loaded, so a command and
-its resumption in another process, or a serial and a parallel run, compute the same bytes.
+The library runs ``numba``; a console command runs ``auto``
+(:func:`command_defaults`, entered by :func:`geardyn.cli.main.main`).
+
+``numba`` means the compiled kernels: the ahead-of-time compiled extension that ``pip
+install`` builds from :mod:`geardyn.harmonic._kernels` (:mod:`geardyn.aot`; no numba
+start-up, no compilation), or, where the installation has none or an outdated one, the JIT
+module itself. With the extension, ``auto`` is ``numba`` at every size, since there is no
+start-up left to spare; without it ``auto`` keeps a short command such as ``geardyn frc`` on a
+2-DOF pair off numba. Either way the choice depends on the policy, the problem and the
+installation, never on what the process has loaded, so a command and its resumption in
+another process, or a serial and a parallel run, compute the same bytes.
 
 :func:`using` (a context manager) and, below it, the environment variable
 ``GEARDYN_KERNELS`` (``auto``, ``numba`` or ``numpy``) override both defaults; pin one to
@@ -29,6 +34,8 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
+
+from geardyn import aot
 
 #: largest harmonic count that runs on the NumPy kernels under ``auto``
 NUMPY_MAX_HARMONICS = 31
@@ -89,7 +96,7 @@ def uses_numpy(n_harmonics: int) -> bool:
     """Whether a basis of ``n_harmonics`` harmonics runs on the NumPy kernels."""
     choice = policy()
     if choice == "auto":
-        return n_harmonics <= NUMPY_MAX_HARMONICS
+        return n_harmonics <= NUMPY_MAX_HARMONICS and not aot.available("hb")
     return choice == "numpy"
 
 
@@ -99,7 +106,5 @@ def select(n_harmonics: int) -> ModuleType:
         from geardyn.harmonic import _kernels_np
 
         return _kernels_np
-    from geardyn.harmonic import _kernels
-
-    return _kernels
+    return aot.module("hb")
 

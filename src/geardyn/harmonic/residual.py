@@ -140,7 +140,8 @@ class HBProblem:
 
     @property
     def kernel_backend(self) -> str:
-        """``"numba"`` or ``"numpy"``: which kernels evaluate this problem."""
+        """``"numba"`` (compiled, ahead of time or JIT) or ``"numpy"``: which kernels
+        evaluate this problem."""
         return "numpy" if self._kn.__name__.endswith("_np") else "numba"
 
     # dense Kronecker forms of the linear part, built on first use (large for many harmonics)

@@ -42,6 +42,25 @@ import numpy as np
 from numba import njit
 
 from geardyn import jit
+from geardyn.integrate._constants import (  # noqa: F401 - the kernels' constants, re-exported
+    C_BUILDS,
+    C_EVENTS,
+    C_FLAGGED,
+    C_SEGMENTS,
+    C_SPLITS,
+    C_STEPS,
+    C_TAYLOR,
+    C_ZERO,
+    EPS,
+    MAX_DEPTH,
+    N_COUNTERS,
+    PMAX,
+    STATUS_BLOWUP,
+    STATUS_CHATTER,
+    STATUS_EVENT_CAPACITY,
+    STATUS_OK,
+    TAYLOR_TOL,
+)
 
 jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 
@@ -49,19 +68,8 @@ jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 #: ``contract`` (a multiply and an add may fuse into one FMA, rounded once)
 FMA = {"contract"}
 
-STATUS_OK, STATUS_BLOWUP, STATUS_CHATTER, STATUS_EVENT_CAPACITY = 0, 1, 2, 3
-
-#: highest Taylor degree (a step has |L~ h|_F <= 1, which needs 19; the cap only guards)
-PMAX = 40
-#: deepest Bernstein subdivision (an interval of 2^-50 of a step is below round-off in time)
-MAX_DEPTH = 52
-_EPS = 2.220446049250313e-16
-#: Taylor remainder target relative to |y~| (below the rounding of one matrix-vector product)
-_TAYLOR_TOL = 1e-17
-
-# counters
-C_STEPS, C_FLAGGED, C_EVENTS, C_SEGMENTS, C_ZERO, C_BUILDS, C_TAYLOR, C_SPLITS = range(8)
-N_COUNTERS = 8
+_EPS = EPS
+_TAYLOR_TOL = TAYLOR_TOL
 
 
 # ---- generator and per-state matrices ----------------------------------------------------------

@@ -58,10 +58,12 @@ import numpy as np
 from numba import njit
 
 from geardyn import jit
+from geardyn.integrate._constants import STATUS_BLOWUP, STATUS_OK
 from geardyn.integrate._kernel_parts import (
     FMA,
     accel2,
     entries2,
+    excitation_table,  # noqa: F401 - called from Python (newmark.py) through this unit
     fallback,
     fallback2,
     initial2,
@@ -76,8 +78,6 @@ from geardyn.integrate._kernel_parts import (
 )
 
 jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
-
-STATUS_OK, STATUS_BLOWUP = 0, 1
 
 
 def _family_2dof(tangent: bool):

@@ -91,10 +91,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from geardyn import aot
 from geardyn.errors import ConfigError, IntegrationError, require
-from geardyn.integrate import _exact_kernels as K
+from geardyn.integrate import _constants as C
 from geardyn.integrate._excitation import Excitation, static_equilibrium
 from geardyn.model.system import System
+
+#: the compiled kernels (ahead of time where installed, else JIT: :mod:`geardyn.aot`)
+K = aot.lazy("exact")
 
 __all__ = ["ExactEvents", "ExactOptions", "ExactPropagator", "ExactTrajectory"]
 
@@ -177,11 +181,11 @@ def _binomials(p: int) -> np.ndarray:
     return b
 
 
-_BINOM = _binomials(K.PMAX)
+_BINOM = _binomials(C.PMAX)
 
 _STATUS_TEXT = {
-    K.STATUS_BLOWUP: "exact solution blew up (|x| or |v| above max_abs, or non-finite)",
-    K.STATUS_CHATTER: "contact chatter: more than max_events_per_step switches in one step or "
+    C.STATUS_BLOWUP: "exact solution blew up (|x| or |v| above max_abs, or non-finite)",
+    C.STATUS_CHATTER: "contact chatter: more than max_events_per_step switches in one step or "
                       "repeated switches without progress",
 }
 
@@ -421,7 +425,7 @@ class ExactPropagator:
         # max_k |table~[k]|^2: each cos/sin pair has modulus 1 (to rounding, hence the
         # factor), so it is d_1^2 + sum_j d_cj^2 with no pass over the table
         do = d[n2:]
-        on2 = float(do[0] * do[0] + (do[1::2] * do[1::2]).sum()) * (1.0 + 16.0 * K._EPS)
+        on2 = float(do[0] * do[0] + (do[1::2] * do[1::2]).sum()) * (1.0 + 16.0 * C.EPS)
         self._sysf = self._pack(st.MK, st.MC, MF, MFW, st.ML, st.WC, st.EO, st.gap, om, d,
                                 table, crow, cdrow, ctn, uo, duo, on2)
         self._sysi = (n, m, nsp, st.nonlin)
@@ -613,7 +617,7 @@ class ExactPropagator:
         # event buffer sized from the last run (a retry repeats the whole run)
         per_step = self._static.hints.get("events_per_step", 0.0)
         cap = int(64 + 1.5 * per_step * (n_steps + 1)) if store_events else 0
-        counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
+        counters = np.zeros(C.N_COUNTERS, dtype=np.int64)
         # extremes and contact-state visits over the grid points ext_lo..ext_hi (run-relative
         # ``extremes = (first, last)`` grid points from k0; none: an empty table)
         ext_lo, ext_hi = (k0 + extremes[0], k0 + extremes[1]) if extremes else (0, -1)
@@ -630,7 +634,7 @@ class ExactPropagator:
             ev_state = np.zeros(cap, dtype=np.int64)
             ev_z = np.zeros((n2, cap))
             yy, ss, YY, ee = y.copy(), s.copy(), Y.copy(), eta.copy()
-            builds += int(counters[K.C_BUILDS])
+            builds += int(counters[C.C_BUILDS])
             counters[:] = 0
             status, k_end = K.propagate(
                 yy, ss, k0, th0, int(n_steps), bool(want_dW), YY, ee, bool(lyap), self._sysf,
@@ -638,31 +642,31 @@ class ExactPropagator:
                 poi_z, log_growth, sk, sth, samp_z, bool(store_events), ev_tau, ev_elem,
                 ev_state, ev_z, counters, float(self.options.max_abs),
                 int(self.options.max_events_per_step), int(ext_lo), int(ext_hi), ext)
-            if status == K.STATUS_EVENT_CAPACITY:
-                cap = max(4 * cap, int(counters[K.C_EVENTS]) * 2)
+            if status == C.STATUS_EVENT_CAPACITY:
+                cap = max(4 * cap, int(counters[C.C_EVENTS]) * 2)
                 continue
             break
-        if status != K.STATUS_OK:
+        if status != C.STATUS_OK:
             # period_offset: earlier periods of a run continued in pieces
             raise IntegrationError(_STATUS_TEXT[status], where=f"W={self.omega:.6g}",
                                    time=self.grid_time(int(k_end))
                                    + period_offset * self.period)
-        n_ev = int(counters[K.C_EVENTS]) if store_events else 0
-        if counters[K.C_STEPS]:
+        n_ev = int(counters[C.C_EVENTS]) if store_events else 0
+        if counters[C.C_STEPS]:
             h = self._static.hints
-            rate = float(counters[K.C_EVENTS]) / float(counters[K.C_STEPS])
+            rate = float(counters[C.C_EVENTS]) / float(counters[C.C_STEPS])
             h["events_per_step"] = max(h.get("events_per_step", 0.0), rate)
         events = ExactEvents(ev_tau[:n_ev].copy(), ev_elem[:n_ev].copy(),
                              ev_state[:n_ev].copy(), ev_z[:, :n_ev].copy())
         stats = {
-            "grid_steps": int(counters[K.C_STEPS]),
+            "grid_steps": int(counters[C.C_STEPS]),
             "grid_steps_per_period": self.steps_per_period,
-            "flagged_steps": int(counters[K.C_FLAGGED]),
-            "events": int(counters[K.C_EVENTS]),
-            "taylor_segments": int(counters[K.C_TAYLOR]),
-            "zero_length_events": int(counters[K.C_ZERO]),
-            "state_builds": builds + int(counters[K.C_BUILDS]),
-            "subdivisions": int(counters[K.C_SPLITS]),
+            "flagged_steps": int(counters[C.C_FLAGGED]),
+            "events": int(counters[C.C_EVENTS]),
+            "taylor_segments": int(counters[C.C_TAYLOR]),
+            "zero_length_events": int(counters[C.C_ZERO]),
+            "state_builds": builds + int(counters[C.C_BUILDS]),
+            "subdivisions": int(counters[C.C_SPLITS]),
         }
         return dict(y=yy, s=ss, Y=YY, eta=ee, rec_z=rec_z, rec_s=rec_s, poi_z=poi_z,
                     log_growth=log_growth, samp_z=samp_z, events=events, stats=stats, s0=s,

@@ -50,18 +50,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geardyn import aot
 from geardyn.errors import IntegrationError, require
+from geardyn.integrate._constants import STATUS_OK
 from geardyn.integrate._excitation import Excitation
-from geardyn.integrate._kernel_parts import excitation_table
-from geardyn.integrate._kernels import (
-    STATUS_OK,
-    newmark_2dof,
-    newmark_any,
-    tangent_2dof,
-    tangent_any,
-)
 from geardyn.integrate.response import RawRun, RecordPlan
 from geardyn.model.system import System
+
+#: the compiled kernels (ahead of time where installed, else JIT: :mod:`geardyn.aot`)
+_NK = aot.lazy("newmark")
 
 #: steps in the period of the fastest time scale (see module docstring)
 STEPS_PER_FASTEST_PERIOD = 800
@@ -183,7 +180,7 @@ def prepare(system: System, omega: float, options: NewmarkOptions) -> _Prepared:
         kernel = "scalar2" if scalar_ok else "generic"
     require(kernel != "scalar2" or scalar_ok, "kernel",
             "generic unless the system has 2 DOF, 1 element and constant stiffness", kernel)
-    table = excitation_table(int(nsp), rot_c, rot_s, ex.F0, ex.Fc, ex.Fs, ex.E0, ex.Ec, ex.Es,
+    table = _NK.excitation_table(int(nsp), rot_c, rot_s, ex.F0, ex.Fc, ex.Fs, ex.E0, ex.Ec, ex.Es,
                              ex.k0, ex.Kc, ex.Ks, bool(varying))
     return _Prepared(ex, int(nsp), float(dt), M, C, K, np.linalg.inv(M),
                      (4.0 / dt) * M + C, A0, Ainv, bool(varying), rot_c, rot_s, tol, kernel,
@@ -205,10 +202,10 @@ def _run_kernel(pr: _Prepared, options: NewmarkOptions, x0: np.ndarray, v0: np.n
     records = (int(rec_start), int(rec_stride), x_rec, v_rec, _array(qvec), int(q_stride), q_smp,
                dq_smp, x_poi, v_poi, u_ext, log_growth, counters)
     if pr.kernel == "scalar2":
-        kernel = tangent_2dof if tangent else newmark_2dof
+        kernel = _NK.tangent_2dof if tangent else _NK.newmark_2dof
         return kernel(x0, v0, pr.dt, pr.nsp, int(n_warm), int(n_rec), pr.M, pr.C, pr.K, pr.Minv,
                       pr.P2, pr.Ainv, ex.load, ex.coord, ex.k0, ex.gap, *common, *records)
-    kernel = tangent_any if tangent else newmark_any
+    kernel = _NK.tangent_any if tangent else _NK.newmark_any
     return kernel(x0, v0, pr.dt, pr.nsp, int(n_warm), int(n_rec), pr.M, pr.C, pr.K, pr.Minv,
                   pr.P2, pr.A0, pr.Ainv, pr.varying, ex.load, ex.coord, ex.k0, ex.gap, *common,
                   *records)

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from geardyn.errors import IntegrationError, require
-from geardyn.integrate._kernels import STATUS_OK
+from geardyn.integrate._constants import STATUS_OK
 from geardyn.integrate.newmark import NewmarkOptions, _Prepared, _run_kernel, prepare
 from geardyn.model.system import System
 
@@ -107,10 +107,11 @@ def start_direction(n_dof: int) -> np.ndarray:
     """The unit vector in ``(x, v)`` (``2 n_dof`` components) along which every integrator's
     Lyapunov tangent starts: in no invariant subspace of a symmetric system
     (:func:`._kernel_parts.tangent_start`, the one rule)."""
-    from geardyn.integrate._kernel_parts import tangent_start
+    from geardyn import aot
 
+    start = aot.module("newmark").tangent_start
     n2 = 2 * int(n_dof)
-    return np.array([tangent_start(n2, i) for i in range(n2)])
+    return np.array([start(n2, i) for i in range(n2)])
 
 
 def run_tangent(

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from geardyn import aot
 from geardyn.harmonic.solution import ImpactInfo, classify_impact
-from geardyn.integrate import _exact_kernels as _K
 from geardyn.integrate.exact import ExactEvents, ExactPropagator, ExactTrajectory
 from geardyn.model.system import System
 from geardyn.stability.floquet import (
@@ -30,6 +30,9 @@ from geardyn.stability.floquet import (
     sort_by_modulus,
 )
 from geardyn.status import Outcome, Status
+
+#: the exact integrator's compiled kernels (:mod:`geardyn.aot`)
+_K = aot.lazy("exact")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,101 @@
+"""Build the ahead-of-time compiled kernel extensions (:mod:`geardyn.aot`); run by ``setup.py``,
+one unit per process: ``python -m geardyn._aot_build UNIT OUTPUT_DIR``.
+
+For each unit of :data:`geardyn.aot.UNITS` and each signature of
+:data:`geardyn._aot_signatures.SIGNATURES`, numba's ``pycc`` compiles a trampoline
+``name__k(a0, ..., an) -> kernel(a0, ..., an)``: the kernel itself is compiled as the callee
+it is in a JIT run, with its own options (``fastmath``, ``inline``), and linked in. The
+extension also exports ``_stamp()``, :func:`geardyn.aot.build_stamp` of what it was built
+from. Only this
+module imports ``numba.pycc``; nothing imports it at run time.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+import sys
+import warnings
+from typing import Any
+
+from geardyn import aot
+from geardyn._aot_signatures import SIGNATURES
+
+_DT = {"f8": "float64", "i8": "int64", "i1": "int8", "b1": "boolean", "c16": "complex128",
+       "u1": "uint8"}
+
+
+def numba_type(spec: Any) -> Any:
+    """The numba type of a parsed spec (:func:`geardyn.aot.parse_spec`)."""
+    from numba import types
+
+    if isinstance(spec, str):
+        spec = aot.parse_spec(spec)
+    kind = spec[0]
+    if kind == "t":
+        items = [numba_type(s) for s in spec[1]]
+        return types.Tuple(items)
+    if kind == "a":
+        dtype = getattr(types, _DT[_code(spec[1])])
+        return types.Array(dtype, spec[2], "C" if spec[3] else "A", readonly=not spec[4])
+    return getattr(types, _DT[_scalar_code(spec[1])])
+
+
+def _code(dtype: Any) -> str:
+    return next(k for k, v in aot._DTYPES.items() if v == dtype)
+
+
+def _scalar_code(pytypes: tuple) -> str:
+    return next(k for k, v in aot._SCALARS.items() if v == pytypes)
+
+
+def _trampoline(kernel: Any, n_args: int) -> Any:
+    names = ", ".join(f"a{i}" for i in range(n_args))
+    namespace = {"kernel": kernel}
+    exec(f"def entry({names}):\n    return kernel({names})\n", namespace)
+    return namespace["entry"]
+
+
+def make_cc(unit: str, output_dir: str | None = None) -> Any:
+    """The ``numba.pycc.CC`` of a unit, every export declared (not compiled yet)."""
+    from numba.pycc import CC
+
+    jit_name, ext_name, _ = aot.UNITS[unit]
+    module = importlib.import_module(jit_name)
+    cc = CC(ext_name.rsplit(".", 1)[1], source_module=sys.modules[__name__])
+    cc.target_cpu = os.environ.get("GEARDYN_AOT_CPU", "host")
+    if output_dir is not None:
+        cc.output_dir = output_dir
+    for name, signatures in SIGNATURES.get(unit, {}).items():
+        if name in aot.DELEGATED.get(unit, {}):
+            continue
+        kernel = getattr(module, name)
+        n_args = len(inspect.signature(kernel.py_func).parameters)
+        for k, specs in enumerate(signatures):
+            if len(specs) != n_args:
+                warnings.warn(f"geardyn AOT: {jit_name}.{name} takes {n_args} arguments, the "
+                              f"signature table gives {len(specs)}; not exported", stacklevel=2)
+                continue
+            args = tuple(numba_type(s) for s in specs)
+            cc.export(f"{name}__{k}", args)(_trampoline(kernel, n_args))
+    value = aot.build_stamp(unit)
+    namespace: dict[str, Any] = {}
+    exec(f"def _stamp():\n    return {value}\n", namespace)
+    cc.export("_stamp", ())(namespace["_stamp"])
+    return cc
+
+
+def build(output_dir: str, units: list[str] | None = None) -> None:
+    """Compile the extensions of ``units`` (default: all) into ``output_dir``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pycc's pending-deprecation notice
+        for unit in units or list(aot.UNITS):
+            make_cc(unit, output_dir).compile()
+
+
+if __name__ == "__main__":  # python -m geardyn._aot_build [UNIT OUTPUT_DIR] (setup.py)
+    if len(sys.argv) == 3:
+        build(sys.argv[2], [sys.argv[1]])
+    else:
+        build(os.path.dirname(os.path.abspath(__file__)))
