@@ -57,6 +57,8 @@ def test_the_argument_checks_reject_what_numba_would_type_otherwise():
     assert check((a, 3, True, 0.5))
     assert check((a, np.int64(3), np.bool_(True), np.float64(0.5)))
     assert not check((a.astype(np.int64), 3, True, 0.5))  # dtype
+    assert not check((a.astype(np.float32), 3, True, 0.5))
+    assert not check((a.astype(">f8"), 3, True, 0.5))  # byte order
     assert not check((a[0], 3, True, 0.5))  # rank
     assert not check((a[:, ::2], 3, True, 0.5))  # layout (a C kernel would read it wrong)
     ro = a.copy()
@@ -84,6 +86,12 @@ def test_a_call_that_matches_no_compiled_signature_runs_the_jit_kernel():
     c = np.array([1.0, 2.0, 3.0])
     assert np.array_equal(compiled.to_complex(c), _kernels.to_complex(c))
     assert aot.FALLBACKS.get(("hb", "to_complex"), 0) == before
+    # an array a compiled kernel returned carries a dtype object of its own: it still passes
+    # (and passes on: the spectrum of to_complex's result runs compiled too)
+    out = compiled.to_complex(c)
+    spectrum = compiled.spectrum(out, 8)
+    assert np.array_equal(spectrum, _kernels.spectrum(_kernels.to_complex(c), 8))
+    assert aot.FALLBACKS.get(("hb", "spectrum"), 0) == 0
     strided = np.array([1.0, 9.0, 2.0, 9.0, 3.0])[::2]  # not C-contiguous: not compiled
     assert np.array_equal(compiled.to_complex(strided), _kernels.to_complex(c))
     assert aot.FALLBACKS[("hb", "to_complex")] == before + 1

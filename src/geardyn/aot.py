@@ -144,9 +144,14 @@ def _checker(specs: tuple) -> Any:
         a = f"a{i}"
         lines.append(f"    {a} = args[{i}]")
         if spec[0] == "a":
+            # dtype identity first (an array NumPy made has the builtin dtype object); an
+            # array a compiled kernel returned has an equal dtype of its own, so the number
+            # and the byte order decide then (a dtype's == costs a microsecond)
             env[f"D{i}"] = spec[1]
-            lines += [f"    if type({a}) is not nd or {a}.ndim != {spec[2]} or "
-                      f"({a}.dtype is not D{i} and {a}.dtype != D{i}):",
+            lines += [f"    if type({a}) is not nd or {a}.ndim != {spec[2]}:",
+                      "        return False",
+                      f"    t = {a}.dtype",
+                      f"    if t is not D{i} and (t.num != {spec[1].num} or not t.isnative):",
                       "        return False",
                       f"    f = {a}.flags",
                       f"    if {'not f.c_contiguous or ' if spec[3] else ''}"

@@ -150,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.argv = args_list
             from geardyn.harmonic import kernels
 
-            with kernels.command_defaults():  # small bases on NumPy: no numba start-up
+            with kernels.command_defaults():  # never numba's start-up for a short command
                 return int(args.run(args) or EXIT_OK)
         except SystemExit as exc:  # --help and --version exit through argparse
             code = exc.code
