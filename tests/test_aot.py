@@ -183,3 +183,30 @@ def test_setup_builds_every_unit_of_the_library():
     units = next(ast.literal_eval(node.value) for node in ast.walk(tree)
                  if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "UNITS")
     assert units == {u: v[1] for u, v in aot.UNITS.items()}
+
+
+def test_the_environment_variable_picks_the_units(monkeypatch):
+    from geardyn.errors import ConfigError
+
+    monkeypatch.delenv(aot.ENV, raising=False)
+    assert all(aot.enabled(u) for u in aot.UNITS)
+    monkeypatch.setenv(aot.ENV, "0")
+    assert not any(aot.enabled(u) for u in aot.UNITS)
+    monkeypatch.setenv(aot.ENV, "hb, exact")
+    assert [u for u in aot.UNITS if aot.enabled(u)] == ["hb", "exact"]
+    monkeypatch.setenv(aot.ENV, "hb,fortran")
+    with pytest.raises(ConfigError, match="GEARDYN_AOT: must be 0, 1 or a comma list of hb, "
+                                          "exact, newmark, analysis .got 'fortran'."):
+        aot.enabled("hb")
+
+
+def test_a_malformed_variable_stops_a_command_before_it_writes(tmp_path, monkeypatch, capsys):
+    from geardyn.cli.main import main
+
+    monkeypatch.setenv(aot.ENV, "hb,gpu")
+    out = tmp_path / "o"
+    assert main(["solve", "--preset", "paper", "--omega", "0.3", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "geardyn: error: GEARDYN_AOT: must be 0, 1 or a comma list of hb, exact, newmark, "
+        "analysis (got 'gpu')"]
+    assert not out.exists()

@@ -16,7 +16,14 @@ another dtype, rank or layout would be read as the declared one), so every call 
 here against the exported signatures first, as numba's dispatcher does; a call that matches
 none runs the JIT kernel instead (:data:`FALLBACKS` counts them), never a wrong one.
 
-Set ``GEARDYN_AOT=0`` to ignore the extensions (the JIT kernels then run as before).
+Set ``GEARDYN_AOT=0`` to ignore the extensions (the JIT kernels then run as before), or
+``GEARDYN_AOT=hb,exact,analysis`` (a comma list of units) to use only those. The results are
+the same bits either way; the speed is not quite: compiled ahead of time, a kernel pays about
+1 us per array it returns and the checks of its arguments, and its code is position
+independent (an extension is a shared object), which made the Newmark step loop about 18 %
+slower than JIT on the AMD EPYC of RESULTS.md (the JIT kernel compiled position independent is
+as slow). A long Newmark sweep in a session that pays numba's start-up and compilation anyway
+runs faster with ``GEARDYN_AOT=hb,exact,analysis``.
 """
 
 from __future__ import annotations
@@ -190,8 +197,32 @@ class _Kernel:
         return getattr(jit_module, self.name)(*args)
 
 
+def enabled(unit: str) -> bool:
+    """Whether ``GEARDYN_AOT`` lets the unit use its extension (unset or ``1``: every unit;
+    ``0``: none; a comma list: those units)."""
+    value = os.environ.get(ENV, "").strip().lower()
+    if value in ("", "1"):
+        return True
+    if value == "0":
+        return False
+    names = {v.strip() for v in value.split(",") if v.strip()}
+    unknown = names - set(UNITS)
+    if unknown:
+        from geardyn.errors import ConfigError
+
+        raise ConfigError(f"{ENV}: must be 0, 1 or a comma list of {', '.join(UNITS)} "
+                          f"(got {sorted(unknown)[0]!r})")
+    return unit in names
+
+
+def check_environment() -> None:
+    """Raise :class:`geardyn.errors.ConfigError` for a malformed ``GEARDYN_AOT`` (a command
+    checks it before it writes anything)."""
+    enabled(next(iter(UNITS)))
+
+
 def _load(unit: str) -> Any:
-    if os.environ.get(ENV, "").strip() == "0":
+    if not enabled(unit):
         return None
     from geardyn import _aot_signatures as table
 

@@ -148,8 +148,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 names = ", ".join(m.rsplit(".", 1)[-1] for m in COMMANDS)
                 raise UsageError(f"missing command (choose from {names}; see geardyn --help)")
             args.argv = args_list
+            from geardyn import aot
             from geardyn.harmonic import kernels
 
+            aot.check_environment()
             with kernels.command_defaults():  # never numba's start-up for a short command
                 return int(args.run(args) or EXIT_OK)
         except SystemExit as exc:  # --help and --version exit through argparse
