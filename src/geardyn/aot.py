@@ -9,7 +9,8 @@ extension modules that need neither numba nor a compilation at run time. The cod
 the kernel modules' own: nothing here is a second implementation.
 
 :func:`kernels` gives a unit's compiled functions when its extension exists and was built from
-the kernel sources as they are now (a stamp of them, :func:`stamp`); otherwise ``None``, and
+the kernel sources and signature table as they are now (:func:`build_stamp`); otherwise
+``None``, and
 the caller imports the JIT module as before (a build without a C compiler, a numba without
 ``pycc``, an edited kernel source). A pycc function trusts its arguments' types (an array of
 another dtype, rank or layout would be read as the declared one), so every call is checked
@@ -18,12 +19,13 @@ none runs the JIT kernel instead (:data:`FALLBACKS` counts them), never a wrong 
 
 Set ``GEARDYN_AOT=0`` to ignore the extensions (the JIT kernels then run as before), or
 ``GEARDYN_AOT=hb,exact,analysis`` (a comma list of units) to use only those. The results are
-the same bits either way; the speed is not quite: compiled ahead of time, a kernel pays about
-1 us per array it returns and the checks of its arguments, and its code is position
-independent (an extension is a shared object), which made the Newmark step loop about 18 %
-slower than JIT on the AMD EPYC of RESULTS.md (the JIT kernel compiled position independent is
-as slow). A long Newmark sweep in a session that pays numba's start-up and compilation anyway
-runs faster with ``GEARDYN_AOT=hb,exact,analysis``.
+the same either way (bit for bit in the tests here); the speed is not quite: compiled
+ahead of time, a kernel pays about 1 us per array it returns and the checks of its
+arguments, and its code is position independent (an extension is a shared object), which
+made the Newmark step loop about 18 % slower than JIT on the AMD EPYC of RESULTS.md (the
+JIT kernel compiled position independent is as slow). A long Newmark sweep in a session
+that pays numba's start-up and compilation anyway runs faster with
+``GEARDYN_AOT=hb,exact,analysis``.
 """
 
 from __future__ import annotations
