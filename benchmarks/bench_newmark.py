@@ -7,7 +7,9 @@ per fastest period, 19 956 steps per base period at ``omega = 0.3``) and ``GearP
 (base = mesh frequency), each with the ``auto`` (scalar 2-DOF) and the ``generic`` kernel. Each
 is run once to compile (the kernels are cached on disk), then ``repeats`` times with only the
 Poincare samples stored; the median wall time of the compiled call gives steps/s and ns/step.
-BLAS is pinned to one thread (the kernels use none, the set-up does).
+BLAS is pinned to one thread (the kernels use none, the set-up does). The kernels run as the
+library runs them (compiled ahead of time by the install where present, :mod:`geardyn.aot`);
+the scalar kernel also runs JIT-compiled in this process, side by side (``(JIT)`` rows).
 
 Arithmetic of one step of the scalar 2-DOF kernel, counted from its source
 (``kernel_2dof`` in ``geardyn.integrate._kernels``): the forcing and offset read from the
@@ -41,6 +43,7 @@ processes take the core). Prints a Markdown table and the references; ``--json``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import sys
@@ -152,10 +155,33 @@ class Reference:
         return time.perf_counter() - t, time.thread_time() - c
 
 
+@contextlib.contextmanager
+def _build(build: str):
+    """Run the Newmark kernels as ``build``: ``aot`` (the extension the install compiled,
+    where present: what the library runs) or ``jit`` (the JIT module, as numba compiles it
+    in the process: static relocation, where the extension's code is position independent)."""
+    import importlib
+
+    from geardyn.integrate import newmark
+
+    saved = newmark._NK
+    if build == "jit":
+        newmark._NK = importlib.import_module("geardyn.integrate._kernels")
+    try:
+        yield
+    finally:
+        newmark._NK = saved
+
+
 def bench(label: str, system, omega: float, periods: int, repeats: int, kernel: str,
-          ref: Reference) -> dict:
+          ref: Reference, build: str = "aot") -> dict:
     """Median over ``repeats`` of the kernel's time, each repeat followed by the reference
     over the same number of steps (so a load change hits both alike)."""
+    with _build(build):
+        return _bench(label, system, omega, periods, repeats, kernel, ref, build)
+
+
+def _bench(label, system, omega, periods, repeats, kernel, ref, build) -> dict:
     opts = NewmarkOptions(kernel=kernel)
     pr = prepare(system, omega, opts)
     x0 = static_equilibrium(system)
@@ -179,7 +205,11 @@ def bench(label: str, system, omega: float, periods: int, repeats: int, kernel: 
     trials = raw.stats["state_iterations"] / steps
     nh = int(pr.ex.harmonics.size)
     flops = 60 + 18 * (trials - 1.0)
-    return {"label": label, "kernel": pr.kernel, "steps_per_period": pr.nsp, "harmonics": nh,
+    from geardyn import aot
+
+    compiled = "ahead of time" if build == "aot" and aot.available("newmark") else "JIT"
+    return {"label": label, "kernel": f"{pr.kernel} ({compiled})", "build": compiled,
+            "steps_per_period": pr.nsp, "harmonics": nh,
             "steps": int(steps), "median_s": med, "steps_per_s": rate, "ns_per_step": 1e9 / rate,
             "cpu_ns_per_step": statistics.median(cpus) / steps * 1e9,
             "trials_per_step": trials, "flops_per_step": flops,
@@ -204,6 +234,8 @@ def run(quick: bool = False, periods: int | None = None, repeats: int | None = N
         ]
         rows = [bench(label, s, W, p, repeats, kernel, ref) for label, s, W, p in cases
                 for kernel in ("auto", "generic")]
+        # the scalar kernels JIT-compiled in this process, side by side with the extension's
+        rows += [bench(label, s, W, p, repeats, "auto", ref, "jit") for label, s, W, p in cases]
         n_lin = rows[0]["steps"]
         lin = [ref.linear(n_lin) for _ in range(repeats)]
         n_fma = 50_000_000

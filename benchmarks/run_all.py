@@ -177,6 +177,10 @@ def summary_newmark(d: dict) -> list[str]:
             f"{ref['linear_ns_per_step']:.2f} ns/step",
             f"- ratio generic / scalar kernel (seed pair, f0 > 0): "
             f"{rows[1]['ns_per_step'] / rows[0]['ns_per_step']:.2f}x slower"]
+    jit = [r for r in rows if r.get("build") == "JIT" and "(JIT)" in r["kernel"]]
+    if jit and rows[0].get("build") != "JIT":
+        out.append(f"- the scalar kernel compiled ahead of time against JIT (seed pair, same "
+                   f"run): {rows[0]['ns_per_step'] / jit[0]['ns_per_step']:.2f}x the time")
     return out
 
 
