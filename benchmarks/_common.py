@@ -63,3 +63,20 @@ def emit_json(result: dict) -> None:
     assert "bench" in result
     print(json.dumps({"bench": result["bench"], **{k: v for k, v in result.items()
                                                   if k != "bench"}}), flush=True)
+
+
+@contextlib.contextmanager
+def hb_kernels(choice: str) -> Iterator[bool]:
+    """Run the enclosed harmonic balance on one kernel build: ``aot`` (compiled ahead of time
+    by the install: what the library and commands run), ``jit`` (the same kernels JIT-compiled
+    in this process) or ``numpy``. Yields ``False`` (and runs nothing new) for ``aot`` when the
+    installation has no extension."""
+    from geardyn import aot
+    from geardyn.harmonic import kernels
+
+    if choice == "aot" and not aot.available("hb"):
+        yield False
+        return
+    jit = aot.jit_only("hb") if choice == "jit" else contextlib.nullcontext()
+    with kernels.using("numpy" if choice == "numpy" else "numba"), jit:
+        yield True

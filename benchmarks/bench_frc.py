@@ -216,16 +216,11 @@ def _issue_curve(kernels_choice: str):
     """Compute times (median of 5, after a warm-up) of the issue's curve on one kernel set
     (``aot``: compiled ahead of time, ``jit``: the same JIT-compiled, ``numpy``), with and
     without Floquet stability; the branch (``None``: no extension installed)."""
-    from contextlib import nullcontext
+    from _common import hb_kernels
 
-    from geardyn import aot
-    from geardyn.harmonic import kernels
-
-    if kernels_choice == "aot" and not aot.available("hb"):
-        return None
-    policy = "numpy" if kernels_choice == "numpy" else "numba"
-    jit = aot.jit_only("hb") if kernels_choice == "jit" else nullcontext()
-    with threadpool_limits(1), kernels.using(policy), jit:
+    with threadpool_limits(1), hb_kernels(kernels_choice) as present:
+        if not present:
+            return None
         gs = g.GearPair(**ISSUE_SETS).to_system()
         Wa, Wb = gs.base_frequency(ISSUE_RANGE[0]), gs.base_frequency(ISSUE_RANGE[1])
         frequency_response(gs.system, Wa, Wb, HARMONICS)  # compile / load the kernels

@@ -69,19 +69,16 @@ def geardyn_curve(kernels_choice: str, stability: bool = True):
     """Median of 5 warm runs of the continuation; the branch. ``kernels_choice``: ``aot``
     (compiled ahead of time: what the command runs), ``jit`` (the same kernels JIT-compiled,
     once compiled), ``numpy``."""
-    from contextlib import nullcontext
+    from _common import hb_kernels
 
-    from geardyn import aot
     from geardyn.continuation.frc import frequency_response
-    from geardyn.harmonic import kernels
     from geardyn.io.config import loads_config
 
     system = loads_config(TOML).system
-    if kernels_choice == "aot" and not aot.available("hb"):
-        return None
-    policy = "numpy" if kernels_choice == "numpy" else "numba"
-    jit = aot.jit_only("hb") if kernels_choice == "jit" else nullcontext()
-    with threadpool_limits(1), kernels.using(policy), jit:
+    with threadpool_limits(1), hb_kernels(kernels_choice) as present:
+        if not present:
+            return None
+
         def run():
             return frequency_response(system, CASE["w_from"], CASE["w_to"], CASE["nh"],
                                       stability=stability)

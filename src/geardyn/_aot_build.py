@@ -6,8 +6,7 @@ For each unit of :data:`geardyn.aot.UNITS` and each signature of
 ``name__k(a0, ..., an) -> kernel(a0, ..., an)``: the kernel itself is compiled as the callee
 it is in a JIT run, with its own options (``fastmath``, ``inline``), and linked in. The
 extension also exports ``_stamp()``, :func:`geardyn.aot.build_stamp` of what it was built
-from. Only this
-module imports ``numba.pycc``; nothing imports it at run time.
+from. Only this module imports ``numba.pycc``; nothing imports it at run time.
 """
 
 from __future__ import annotations
@@ -19,35 +18,25 @@ import sys
 import warnings
 from typing import Any
 
+import numpy as np
+
 from geardyn import aot
 from geardyn._aot_signatures import SIGNATURES
-
-_DT = {"f8": "float64", "i8": "int64", "i1": "int8", "b1": "boolean", "c16": "complex128",
-       "u1": "uint8"}
 
 
 def numba_type(spec: Any) -> Any:
     """The numba type of a parsed spec (:func:`geardyn.aot.parse_spec`)."""
-    from numba import types
+    from numba import from_dtype, types
 
     if isinstance(spec, str):
         spec = aot.parse_spec(spec)
     kind = spec[0]
-    if kind == "t":
-        items = [numba_type(s) for s in spec[1]]
-        return types.Tuple(items)
+    if kind == "t":  # (numba makes a tuple of equal items a UniTuple, as typeof does)
+        return types.Tuple([numba_type(s) for s in spec[1]])
     if kind == "a":
-        dtype = getattr(types, _DT[_code(spec[1])])
-        return types.Array(dtype, spec[2], "C" if spec[3] else "A", readonly=not spec[4])
-    return getattr(types, _DT[_scalar_code(spec[1])])
-
-
-def _code(dtype: Any) -> str:
-    return next(k for k, v in aot._DTYPES.items() if v == dtype)
-
-
-def _scalar_code(pytypes: tuple) -> str:
-    return next(k for k, v in aot._SCALARS.items() if v == pytypes)
+        return types.Array(from_dtype(spec[1]), spec[2], "C" if spec[3] else "A",
+                           readonly=not spec[4])
+    return from_dtype(np.dtype(spec[1][1]))  # the NumPy scalar type of the Python ones
 
 
 def _trampoline(kernel: Any, n_args: int) -> Any:

@@ -125,12 +125,20 @@ def parse_spec(spec: str) -> Any:
     return ("s", _SCALARS[spec], spec == "i8")
 
 
+def _same_dtype(t: np.dtype, want: np.dtype) -> bool:
+    """Identity first (an array NumPy made has the builtin dtype object); an array a
+    compiled kernel returned has an equal dtype object of its own, so the number and the
+    byte order decide then (a dtype's ``==`` costs a microsecond)."""
+    return t is want or (t.num == want.num and t.isnative)
+
+
 def _matches(value: Any, spec: Any) -> bool:
     """Whether ``value`` has the numba type of ``spec`` (for an array: dtype, rank, C layout
     where the spec asks for it, writability)."""
     kind = spec[0]
     if kind == "a":
-        return (type(value) is np.ndarray and value.dtype == spec[1] and value.ndim == spec[2]
+        return (type(value) is np.ndarray and _same_dtype(value.dtype, spec[1])
+                and value.ndim == spec[2]
                 and (not spec[3] or value.flags.c_contiguous)
                 and value.flags.writeable == spec[4])
     if kind == "s":
@@ -153,9 +161,7 @@ def _checker(specs: tuple) -> Any:
         a = f"a{i}"
         lines.append(f"    {a} = args[{i}]")
         if spec[0] == "a":
-            # dtype identity first (an array NumPy made has the builtin dtype object); an
-            # array a compiled kernel returned has an equal dtype of its own, so the number
-            # and the byte order decide then (a dtype's == costs a microsecond)
+            # _same_dtype, written out (a call per argument costs as much as the check)
             env[f"D{i}"] = spec[1]
             lines += [f"    if type({a}) is not nd or {a}.ndim != {spec[2]}:",
                       "        return False",
