@@ -159,7 +159,7 @@ class Reference:
 def _build(build: str):
     """Run the Newmark kernels as ``build``: ``aot`` (the extension the install compiled,
     where present: what the library runs) or ``jit`` (the JIT module, as numba compiles it
-    in the process: static relocation, where the extension's code is position independent)."""
+    in the process)."""
     import importlib
 
     from geardyn.integrate import newmark

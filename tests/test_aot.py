@@ -178,6 +178,21 @@ def test_the_build_table_names_real_kernels_with_their_arity():
             assert all(len(s) == n_args for s in signatures), (unit, name)
 
 
+def test_the_build_sets_its_code_model_on_pycc_s_code_generator():
+    """``use_code_model`` reaches the target-machine options of pycc's code generator (the
+    large model: see ``_aot_build.CODE_MODEL``); applied twice it wraps once."""
+    code = """
+from geardyn import _aot_build as B
+from numba.core import codegen
+assert B.use_code_model("large") and B.use_code_model("large")
+opts = {}
+codegen.AOTCPUCodegen._customize_tm_options(codegen.AOTCPUCodegen("m"), opts)
+print(opts["codemodel"], opts["reloc"])
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.split() == ["large", "pic"]
+
+
 def test_setup_builds_every_unit_of_the_library():
     tree = ast.parse((PACKAGE.parent.parent / "setup.py").read_text())
     units = next(ast.literal_eval(node.value) for node in ast.walk(tree)

@@ -6,6 +6,7 @@ in NumPy), so their agreement to round-off on random inputs checks both.
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import os
 import subprocess
@@ -192,6 +193,71 @@ def test_fused_evaluation_and_schedule_agree_on_a_gear_pair():
         t2, c2 = kp.schedule_single(starts, states, nu, sol.period, gap)
         _close(t1, t2, 1e-15)
         assert np.array_equal(c1, c2)
+
+
+def test_grid_basis_samples_as_the_fft_does():
+    from geardyn.harmonic.exact import grid_basis
+
+    for degree, n_grid in ((1, 64), (15, 256), (40, 1024)):
+        c = _signal(degree)
+        real = kp.to_real(c, degree)
+        B = grid_basis(real.size, n_grid)
+        ref = _samples(c, n_grid)
+        for kn in (kb, kp):
+            _close(kn.sample_real(real, B), ref, 1e-14)
+        lo, hi = kb.extremes(c, ref)
+        for kn in (kb, kp):
+            lo2, hi2 = kn.extremes_real(real, B)
+            assert abs(lo2 - lo) <= 1e-13 and abs(hi2 - hi) <= 1e-13
+
+
+def test_one_call_evaluation_is_the_two_call_one():
+    """``evaluate_single`` (u sampled by ``grid_basis``) against ``element_u_spectrum``,
+    ``irfft`` and ``dense_single``, on both kernel sets."""
+    from geardyn.harmonic.exact import grid_basis
+
+    gs = g.GearPair(f0=0.0, ct1=50.0, ct2=50.0, e0=0.1, J2=0.1).to_system()
+    W = gs.base_frequency(0.25)
+    prob = HBProblem(gs.system, HarmonicBasis(15))
+    sol = solve_periodic(gs.system, W, 15)
+    A = np.asarray(sol.coefficients).ravel() + 1e-3 * RNG.standard_normal(sol.coefficients.size)
+    X = np.array(prob.split(A))
+    e = prob.elements[0]
+    nu = float(prob.basis.frequency(W))
+    P, dP = prob._forcing_pair(W)
+    off = prob._offsets[0]
+    common = (prob._kc[0], e.half_gap, e.load, prob._loadw[0], prob._K, prob._C, prob._M, nu,
+              1.0, P, dP)
+    u, spec = kb.element_u_spectrum(X, e.coordinate, off, prob.root_grid)
+    ref = kb.dense_single(X, u, np.fft.irfft(spec, prob.root_grid), *common)
+    B = grid_basis(off.size, prob.root_grid)
+    for kn in (kb, kp):
+        out = kn.evaluate_single(X, e.coordinate, off, B, *common)
+        for a, b in zip(out, ref, strict=True):
+            _close(a, b, 1e-12)
+
+
+@pytest.mark.parametrize("omega", [0.25, 0.3, 0.45])
+def test_one_call_monodromy_is_the_chained_exponentials(omega):
+    """``monodromy_single`` against the general path (``contact_schedule``, one
+    exponential per interval, chained), on both kernel sets."""
+    fl = importlib.import_module("geardyn.stability.floquet")  # the package exports floquet()
+
+    gs = g.GearPair(f0=0.0, ct1=50.0, ct2=50.0, e0=0.1, J2=0.1).to_system()
+    sol = solve_periodic(gs.system, gs.base_frequency(omega), 15)
+    sched = fl.contact_schedule(sol)
+    assert sched.n_intervals >= 1
+    ref = fl._chain(fl._exact_factors(sol.system, sol.omega, sched))
+    seg = sol.contact_segments(0)
+    dec = fl._single_element_states(sol.system)
+    assert dec is not None
+    nu = float(sol.basis.frequency(sol.omega))
+    for kn in (kb, kp):
+        phi = kn.monodromy_single(np.asarray(seg.starts, dtype=float),
+                                  np.asarray(seg.states, dtype=np.int8), nu, sol.period,
+                                  1e-13, *dec)
+        _close(phi, ref, 1e-12)
+    _close(fl.monodromy(sol), ref, 1e-12)
 
 
 def test_whole_solution_and_floquet_multipliers_agree_between_kernels():

@@ -46,6 +46,40 @@ def _trampoline(kernel: Any, n_args: int) -> Any:
     return namespace["entry"]
 
 
+#: LLVM code model of the extensions (``GEARDYN_AOT_CODE_MODEL``; ``default`` is LLVM's own,
+#: the small model): ``large`` addresses the constant pools through 64-bit offsets from the
+#: GOT, as a JIT kernel addresses them by absolute 64-bit addresses. On the AMD EPYC of
+#: ``benchmarks/RESULTS.md`` the small model gave the Newmark step loop a worse register
+#: allocation (loop-carried values spilled): 65-72 M steps/s against 80-86 JIT, and 80-83
+#: with ``large``, measured side by side in one process.
+CODE_MODEL = "large"
+
+
+def use_code_model(model: str) -> bool:
+    """Make pycc's code generator use the LLVM code ``model`` (pycc itself fixes the
+    default one); ``False``, and the default stays, where this numba's pycc has no such hook.
+    It only changes how the code addresses its constants, not what it computes."""
+    try:
+        from numba.core import codegen
+    except ImportError:
+        return False
+    cls = getattr(codegen, "AOTCPUCodegen", None)
+    customize = getattr(cls, "_customize_tm_options", None)
+    if customize is None or model == "default":
+        return False
+    if getattr(customize, "code_model", None) is not None:
+        customize = customize.__wrapped__
+
+    def with_model(self: Any, options: dict) -> None:
+        customize(self, options)
+        options["codemodel"] = model
+
+    with_model.code_model = model  # type: ignore[attr-defined]
+    with_model.__wrapped__ = customize  # type: ignore[attr-defined]
+    cls._customize_tm_options = with_model
+    return True
+
+
 def make_cc(unit: str, output_dir: str | None = None) -> Any:
     """The ``numba.pycc.CC`` of a unit, every export declared (not compiled yet)."""
     from numba.pycc import CC
@@ -77,6 +111,7 @@ def make_cc(unit: str, output_dir: str | None = None) -> Any:
 
 def build(output_dir: str, units: list[str] | None = None) -> None:
     """Compile the extensions of ``units`` (default: all) into ``output_dir``."""
+    use_code_model(os.environ.get("GEARDYN_AOT_CODE_MODEL", CODE_MODEL))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # pycc's pending-deprecation notice
         for unit in units or list(aot.UNITS):

@@ -19,13 +19,12 @@ none runs the JIT kernel instead (:data:`FALLBACKS` counts them), never a wrong 
 
 Set ``GEARDYN_AOT=0`` to ignore the extensions (the JIT kernels then run as before), or
 ``GEARDYN_AOT=hb,exact,analysis`` (a comma list of units) to use only those. The results are
-the same either way (bit for bit in the tests here); the speed is not quite: compiled
+the same either way (bit for bit in the tests here), and so, nearly, is the speed: compiled
 ahead of time, a kernel pays about 1 us per array it returns and the checks of its
-arguments, and its code is position independent (an extension is a shared object), which
-made the Newmark step loop about 18 % slower than JIT on the AMD EPYC of RESULTS.md (the
-JIT kernel compiled position independent is as slow). A long Newmark sweep in a session
-that pays numba's start-up and compilation anyway runs faster with
-``GEARDYN_AOT=hb,exact,analysis``.
+arguments. The extensions are built with LLVM's large code model
+(:data:`geardyn._aot_build.CODE_MODEL`): with pycc's default (small) one, the Newmark step
+loop came out with loop-carried values spilled to the stack and ran 15-20 % slower than the
+JIT kernel on the AMD EPYC of RESULTS.md; with the large one it runs as fast.
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """Compiled kernels of the exact dead-zone projection (numba, cached on disk).
 
 One call does what :mod:`geardyn.harmonic.exact` describes for one element: bracket the
-switching instants on the sampled ``u`` (the FFT is done by the caller), polish them by
-safeguarded Newton, classify the segments, build the closed-form indicator coefficients and
-the products (direct convolutions restricted to the coefficients needed), and optionally
-fill the Toeplitz-plus-Hankel matrix of ``k g'(u)``. The arithmetic follows the NumPy
-reference implementation step by step, so results agree with it to round-off.
+switching instants on the sampled ``u`` (sampled by the caller's FFT, or here by
+:func:`sample_real`), polish them by safeguarded Newton, classify the segments, build the
+closed-form indicator coefficients and the products (direct convolutions restricted to the
+coefficients needed), and optionally fill the Toeplitz-plus-Hankel matrix of ``k g'(u)``.
+The arithmetic follows the NumPy reference implementation step by step, so results agree
+with it to round-off.
 
 Everything here is private; the public functions live in :mod:`geardyn.harmonic.exact`.
 """
@@ -528,6 +529,80 @@ def dense_single(X, u, d, kc, half_gap, load, loadw, K, C, M, nu, subharmonic, P
     lw[0] = loadw
     JA = assemble_dense(K, C, M, nu, N, lw, Ts)
     return R, JA, JW, starts, states
+
+
+@njit(cache=True)
+def sample_real(real, B):
+    """Samples of the real coefficients ``real`` (``[a0, a1, b1, ...]``) on the grid of
+    ``B`` (:func:`geardyn.harmonic.exact.grid_basis`, one row per coefficient):
+    ``real @ B``, the grid :func:`spectrum` and an ``irfft`` give."""
+    G = B.shape[1]
+    d = np.zeros(G)
+    for k in range(real.size):
+        r = real[k]
+        if r != 0.0:
+            for j in range(G):
+                d[j] += r * B[k, j]
+    return d
+
+
+@njit(cache=True)
+def evaluate_single(X, coordinate, neg_offset, B, kc, half_gap, load, loadw, K, C, M, nu,
+                    subharmonic, P, dP):
+    """:func:`element_u`, its samples on the root grid (:func:`sample_real`) and
+    :func:`dense_single` in one call: residual, dense Jacobian, ``dR/dW`` and the segments
+    of a system with one dead-zone element."""
+    u = element_u(X, coordinate, neg_offset)
+    return dense_single(X, u, sample_real(u, B), kc, half_gap, load, loadw, K, C, M, nu,
+                        subharmonic, P, dP)
+
+
+@njit(cache=True)
+def extremes_real(real, B):
+    """:func:`extremes` of the real coefficients ``real`` sampled on the grid of ``B``."""
+    return extremes(to_complex(real), sample_real(real, B))
+
+
+@njit(cache=True)
+def _propagator(lam, V, Vi, dt, out):
+    """``out = Re(V diag(exp(lam dt)) V^-1)``: the exponential of a constant ``A dt``."""
+    m = V.shape[0]
+    e = np.exp(lam * dt)
+    for i in range(m):
+        for j in range(m):
+            s = 0.0j
+            for k in range(m):
+                s += (V[i, k] * e[k]) * Vi[k, j]
+            out[i, j] = s.real
+
+
+@njit(cache=True)
+def monodromy_single(starts, states, nu, period, min_gap, lam0, V0, Vi0, lam1, V1, Vi1):
+    """Monodromy of a system with one dead-zone element and constant stiffness: the
+    product over the intervals of :func:`schedule_single` of ``exp(A dtau)``, ``A`` the
+    open (``lam0, V0, Vi0``: its eigendecomposition) or the closed (``lam1, ...``) state's
+    (:func:`geardyn.stability.floquet.monodromy`, exact method, same steps)."""
+    taus, chi = schedule_single(starts, states, nu, period, min_gap)
+    m = V0.shape[0]
+    F = np.empty((m, m))
+    Phi = np.empty((m, m))
+    for k in range(taus.size - 1):
+        dt = taus[k + 1] - taus[k]
+        if chi[k, 0] != 0.0:
+            _propagator(lam1, V1, Vi1, dt, F)
+        else:
+            _propagator(lam0, V0, Vi0, dt, F)
+        if k == 0:
+            Phi[:, :] = F
+            continue
+        P = Phi.copy()
+        for i in range(m):  # Phi = F @ Phi, by hand: numba's matmul is scipy's BLAS
+            for j in range(m):
+                s = 0.0
+                for q in range(m):
+                    s += F[i, q] * P[q, j]
+                Phi[i, j] = s
+    return Phi
 
 
 @njit(cache=True)

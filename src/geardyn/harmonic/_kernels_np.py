@@ -506,3 +506,39 @@ def schedule_single(starts, states, nu, period, min_gap):
     idx = np.where(idx < 0, m - 1, idx)
     chi = np.where(states[idx] != 0, 1.0, 0.0)[:, None]
     return taus, chi
+
+
+def sample_real(real, B):
+    """Samples of the real coefficients ``real`` (``[a0, a1, b1, ...]``) on the grid of
+    ``B`` (:func:`geardyn.harmonic.exact.grid_basis`, one row per coefficient)."""
+    return real @ B
+
+
+def evaluate_single(X, coordinate, neg_offset, B, kc, half_gap, load, loadw, K, C, M, nu,
+                    subharmonic, P, dP):
+    """:func:`element_u`, its samples on the root grid and :func:`dense_single` in one
+    call."""
+    u = element_u(X, coordinate, neg_offset)
+    return dense_single(X, u, sample_real(u, B), kc, half_gap, load, loadw, K, C, M, nu,
+                        subharmonic, P, dP)
+
+
+def extremes_real(real, B):
+    """:func:`extremes` of the real coefficients ``real`` sampled on the grid of ``B``."""
+    return extremes(to_complex(real), sample_real(real, B))
+
+
+def monodromy_single(starts, states, nu, period, min_gap, lam0, V0, Vi0, lam1, V1, Vi1):
+    """Monodromy of a system with one dead-zone element and constant stiffness (see the
+    compiled kernel): the chained ``exp(A dtau)`` over :func:`schedule_single`'s intervals."""
+    taus, chi = schedule_single(starts, states, nu, period, min_gap)
+    closed = chi[:, 0] != 0.0
+    dt = np.diff(taus)
+    lam = np.where(closed[:, None], lam1[None], lam0[None])
+    V = np.where(closed[:, None, None], V1[None], V0[None])
+    Vi = np.where(closed[:, None, None], Vi1[None], Vi0[None])
+    factors = np.real((V * np.exp(dt[:, None] * lam)[:, None, :]) @ Vi)
+    out = factors[0]
+    for f in factors[1:]:
+        out = f @ out
+    return out

@@ -13,6 +13,7 @@ response to ``N`` harmonics remains.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from types import ModuleType
 
 import numpy as np
@@ -28,6 +29,21 @@ def root_grid(degree: int) -> int:
     the given trigonometric ``degree``: the power of two >= max(256, 16 degree), several
     points per zero of the highest harmonic (the one rule every caller uses)."""
     return int(2 ** int(np.ceil(np.log2(max(256, 16 * int(degree))))))
+
+
+@lru_cache(maxsize=32)
+def grid_basis(size: int, n_grid: int) -> np.ndarray:
+    """``B`` with ``real @ B`` the samples at ``t_j = 2 pi j / n_grid`` of real coefficients
+    ``[a0, a1, b1, a2, b2, ...]`` (``size`` of them): rows ``1, cos t, sin t, cos 2t, ...``
+    (the angles reduced exactly, ``n j mod n_grid``). Shared by its callers: read it only."""
+    j = np.arange(n_grid)
+    B = np.empty((size, n_grid))
+    B[0] = 1.0
+    for k in range(1, size):
+        n = (k + 1) // 2
+        ang = TWO_PI * ((n * j) % n_grid) / n_grid
+        B[k] = np.cos(ang) if k % 2 else np.sin(ang)
+    return B
 
 
 @dataclass(frozen=True)

@@ -126,6 +126,8 @@ class HBProblem:
                 terms.append((row + 2 * k - 1, row + 2 * k, f.omega_power, f.cos, f.sin))
         self._forcing_terms = terms
         self._forcing_cache: tuple = (None, None, None, None)
+        #: no term scales with a power of W: P is the same at every W, dP/dW zero
+        self._forcing_constant = all(p == 0 for _, _, p, _, _ in terms)
         # one element, few harmonics, exact integrals: residual and Jacobian in one
         # compiled call (the products by direct convolution, as exact.element_terms does)
         du = (self._offsets[0].size - 1) // 2 if self.elements else 0
@@ -210,7 +212,7 @@ class HBProblem:
     def _forcing_pair(self, omega: float) -> tuple[np.ndarray, np.ndarray]:
         """``P(W)`` and ``dP/dW`` (flat), cached for the last ``W`` (do not modify)."""
         w, P, dP, _ = self._forcing_cache
-        if w is not None and w == omega:
+        if w is not None and (w == omega or self._forcing_constant):
             return P, dP
         P = np.zeros(self.n_unknowns)
         dP = np.zeros(self.n_unknowns)
@@ -346,17 +348,19 @@ class HBProblem:
 
     def _evaluate_single(self, A: np.ndarray, omega: float):
         """:meth:`evaluate` for one element with few harmonics: two kernel calls."""
-        kn = self._kn
         e = self.elements[0]
         X = np.array(self.split(A), dtype=float)
-        grid = self.root_grid
-        u, spec = kn.element_u_spectrum(X, e.coordinate, self._offsets[0], grid)
         P, dP = self._forcing_pair(omega)
-        R, JA, JW, starts, states = kn.dense_single(
-            X, u, np.fft.irfft(spec, grid), self._kc[0], e.half_gap, e.load, self._loadw[0],
-            self._K, self._C, self._M, float(self.basis.frequency(omega)),
-            float(self.basis.subharmonic), P, dP)
+        R, JA, JW, starts, states = self._kn.evaluate_single(
+            X, e.coordinate, self._offsets[0], self._root_basis, self._kc[0], e.half_gap,
+            e.load, self._loadw[0], self._K, self._C, self._M,
+            float(self.basis.frequency(omega)), float(self.basis.subharmonic), P, dP)
         return R, JA, JW, [ContactSegments(starts, states)]
+
+    @cached_property
+    def _root_basis(self) -> np.ndarray:
+        """Sampling matrix of ``u`` on the root grid (:func:`exact.grid_basis`)."""
+        return exact.grid_basis(self._offsets[0].size, self.root_grid)
 
     def evaluate_structured(self, A: np.ndarray, omega: float):
         """Residual and a factorised Jacobian with ``solve`` (Woodbury, see ``linsolve``);

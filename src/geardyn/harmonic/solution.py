@@ -8,7 +8,7 @@ from functools import lru_cache
 import numpy as np
 
 from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples, to_complex
-from geardyn.harmonic.exact import ContactSegments, contact_segments, root_grid
+from geardyn.harmonic.exact import ContactSegments, contact_segments, grid_basis, root_grid
 from geardyn.model.system import System
 from geardyn.status import Outcome, Status
 
@@ -244,12 +244,10 @@ def _extremes(real: np.ndarray) -> tuple[float, float]:
     from geardyn.harmonic import kernels
 
     real = np.array(real, dtype=float)
-    kn = kernels.select((real.size - 1) // 2)
-    c = kn.to_complex(real)
-    degree = c.size - 1
+    degree = (real.size - 1) // 2
     if degree == 0:
-        return float(c[0].real), float(c[0].real)
-    n_grid = _extremes_grid(degree)
-    x = np.fft.irfft(kn.spectrum(c, n_grid), n_grid)
-    lo, hi = kn.extremes(c, x)
+        return float(real[0]), float(real[0])
+    real = real[: 2 * degree + 1]  # a trailing cosine without its sine: dropped, as before
+    kn = kernels.select(degree)
+    lo, hi = kn.extremes_real(real, grid_basis(real.size, _extremes_grid(degree)))
     return float(lo), float(hi)

@@ -234,6 +234,49 @@ def _state_cache(system: System) -> dict:
     return entry[1]
 
 
+def _single_element_states(system: System) -> tuple | None:
+    """``(lam, V, V^-1)`` of the open (``chi = 0``) then the closed (``chi = 1``) state of
+    a one-element system with constant stiffness (six arrays, kept with the system's
+    states), ``None`` when either eigenbasis is ill-conditioned."""
+    states = _state_cache(system)
+    entry = states.get("single")
+    if entry is None:
+        decs = []
+        for chi in (0.0, 1.0):
+            key = np.array([chi]).tobytes()
+            if key not in states:
+                A = variational_matrices(system, 0.0, np.array([chi]), np.zeros(()))
+                states[key] = (A, _eigen_decomposition(A))
+            decs.append(states[key][1])
+        entry = states["single"] = (() if any(d is None for d in decs) else
+                                    tuple(np.ascontiguousarray(a, dtype=complex)
+                                          for d in decs for a in d))
+    return entry or None
+
+
+def _single_element_monodromy(solution: PeriodicSolution, min_gap: float = 1e-13
+                              ) -> np.ndarray | None:
+    """The exact monodromy of a one-element system with constant stiffness in one kernel
+    call (:func:`contact_schedule` and :func:`_exact_factors` chained, the same steps);
+    ``None`` where that does not apply (several elements, a linear element, stiffness
+    variation, an ill-conditioned eigenbasis: the general path)."""
+    system = solution.system
+    if (system.n_elements != 1 or system.backlash[0].is_linear
+            or has_stiffness_variation(system)):
+        return None
+    dec = _single_element_states(system)
+    if dec is None:
+        return None
+    from geardyn.harmonic import kernels
+
+    kn = kernels.select(solution.basis.n_harmonics)
+    seg = element_segments(solution, 0)
+    return kn.monodromy_single(np.asarray(seg.starts, dtype=float),
+                               np.asarray(seg.states, dtype=np.int8),
+                               float(solution.basis.frequency(solution.omega)),
+                               float(solution.period), float(min_gap), *dec)
+
+
 def _eigen_decomposition(A: np.ndarray) -> tuple | None:
     """``(lam, V, V^-1)`` of ``A``, or ``None`` when the eigenbasis is ill-conditioned."""
     lam, V = np.linalg.eig(A)
@@ -321,6 +364,10 @@ def monodromy(
             "method: 'exact' needs constant element stiffness (this system has a "
             "stiffness_variation); use 'integrate' or 'auto'"
         )
+    if method == "exact":
+        phi = _single_element_monodromy(solution)
+        if phi is not None:
+            return phi
     schedule = contact_schedule(solution)
     if method == "exact":
         factors = _exact_factors(system, solution.omega, schedule)
