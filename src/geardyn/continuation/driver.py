@@ -188,7 +188,7 @@ class Continuation:
                 self.last_residual = float("inf")
                 return y, it, False, (None, None, None)
             scale = self.problem.scale(y[:-1], y[-1])
-            norm = float(np.abs(R).max() / scale)
+            norm = float(np.maximum.reduce(np.abs(R), axis=None)) / scale
             self.last_residual = norm
             if not np.isfinite(norm):
                 return y, it, False, (R, JA, Jl)

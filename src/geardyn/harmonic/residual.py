@@ -180,9 +180,13 @@ class HBProblem:
     def n_unknowns(self) -> int:
         return self.system.n_dof * self.basis.size
 
+    @cached_property
+    def _shape(self) -> tuple[int, int]:
+        return (self.system.n_dof, self.basis.size)
+
     def split(self, A: np.ndarray) -> np.ndarray:
         """``(n_dof, 2N+1)`` view of a flat coefficient vector."""
-        return np.asarray(A).reshape(self.system.n_dof, self.basis.size)
+        return np.asarray(A).reshape(self._shape)
 
     # -- linear part --------------------------------------------------------------------------
     def linear_matrix(self, omega: float) -> np.ndarray:
@@ -391,8 +395,9 @@ class HBProblem:
         """Magnitude against which residuals are judged (forcing and linear forces)."""
         self._forcing_pair(omega)
         p_max = self._forcing_cache[3]
-        KA = self._klin_small @ self.split(A)
-        return float(max(p_max, np.abs(KA).max(initial=0.0), 1e-300))
+        KA = self._klin_small @ np.asarray(A).reshape(self._shape)
+        lin = float(np.maximum.reduce(np.abs(KA), axis=None)) if KA.size else 0.0
+        return max(p_max, lin, 1e-300)
 
 
 def _add_kron(J: np.ndarray, small: np.ndarray, T: np.ndarray) -> None:
