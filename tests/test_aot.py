@@ -193,6 +193,20 @@ print(opts["codemodel"], opts["reloc"])
     assert r.stdout.split() == ["large", "pic"]
 
 
+def test_a_numba_without_the_code_model_hook_builds_with_its_default(monkeypatch):
+    from numba.core import codegen
+
+    from geardyn import _aot_build
+
+    class Bare:  # a later pycc code generator without the method the build wraps
+        pass
+
+    monkeypatch.setattr(codegen, "AOTCPUCodegen", Bare)
+    assert _aot_build.use_code_model("large") is False
+    assert not hasattr(Bare, "_customize_tm_options")
+    assert _aot_build.use_code_model("default") is False
+
+
 def test_setup_builds_every_unit_of_the_library():
     tree = ast.parse((PACKAGE.parent.parent / "setup.py").read_text())
     units = next(ast.literal_eval(node.value) for node in ast.walk(tree)
