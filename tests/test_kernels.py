@@ -237,6 +237,38 @@ def test_one_call_evaluation_is_the_two_call_one():
             _close(a, b, 1e-12)
 
 
+def test_many_harmonics_sample_by_fft_with_the_same_results():
+    """Beyond ``SAMPLE_MATRIX_MAX`` the library samples ``u`` by FFT (two calls); the one-call
+    evaluation with the sampling matrix forced gives the same residual and Jacobian, and
+    the extremes agree too."""
+    from geardyn.harmonic import exact
+    from geardyn.harmonic.solution import _extremes
+
+    gs = g.GearPair(f0=0.0, ct1=50.0, ct2=50.0, e0=0.1, J2=0.1).to_system()
+    W = gs.base_frequency(0.25)
+    small, large = HBProblem(gs.system, HarmonicBasis(15)), HBProblem(gs.system, HarmonicBasis(40))
+    assert small._root_basis is not None and large._root_basis is None
+    sol = solve_periodic(gs.system, W, 40)
+    A = np.asarray(sol.coefficients).ravel() + 1e-3 * RNG.standard_normal(sol.coefficients.size)
+    R, JA, JW, segs = large.evaluate(A, W)
+    X = np.array(large.split(A))
+    e = large.elements[0]
+    P, dP = large._forcing_pair(W)
+    B = exact.grid_basis(large._offsets[0].size, large.root_grid)
+    ref = kb.evaluate_single(X, e.coordinate, large._offsets[0], B, large._kc[0], e.half_gap,
+                             e.load, large._loadw[0], large._K, large._C, large._M,
+                             float(large.basis.frequency(W)), 1.0, P, dP)
+    for a, b in zip((R, JA, JW, segs[0].starts, segs[0].states), ref, strict=True):
+        _close(a, b, 1e-12)
+    real = sol.element_u_coefficients(0)
+    degree = (real.size - 1) // 2
+    assert exact.sampling_matrix(real.size, 16 * 64) is None
+    lo, hi = _extremes(real)
+    lo2, hi2 = kb.extremes_real(real, exact.grid_basis(real.size, 1 << int(np.ceil(np.log2(
+        max(64, 16 * degree))))))
+    assert abs(lo - lo2) <= 1e-13 and abs(hi - hi2) <= 1e-13
+
+
 @pytest.mark.parametrize("omega", [0.25, 0.3, 0.45])
 def test_one_call_monodromy_is_the_chained_exponentials(omega):
     """``monodromy_single`` against the general path (``contact_schedule``, one

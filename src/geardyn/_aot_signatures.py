@@ -7,7 +7,7 @@ from (:func:`geardyn.aot.stamp`)."""
 
 STAMPS = {
     'hb': 1114622193723727015,
-    'exact': 414808811048759253,
+    'exact': 621933116204711878,
     'newmark': 567187690415157305,
     'analysis': 960087368249133737,
 }
@@ -57,14 +57,23 @@ SIGNATURES = {
         'dead_zone_real': [
             ('f8[1C]', 'c16[1C]', 'f8[1C]', 'f8', 'i8'),
         ],
+        'dense_single': [
+            ('f8[2C]', 'f8[1C]', 'f8[1C]', 'c16[1C]', 'f8', 'f8[1C]', 'f8[2C]', 'f8[2C]', 'f8[2C]', 'f8[2C]', 'f8', 'f8', 'f8[1C]', 'f8[1C]'),
+        ],
         'diag_times': [
             ('c16[1C]', 'f8[2C]', 'f8[2C]'),
         ],
         'element_u': [
             ('f8[2C]', 'f8[1C]', 'f8[1C]'),
         ],
+        'element_u_spectrum': [
+            ('f8[2C]', 'f8[1C]', 'f8[1C]', 'i8'),
+        ],
         'evaluate_single': [
             ('f8[2C]', 'f8[1C]', 'f8[1C]', 'f8[2C]', 'c16[1C]', 'f8', 'f8[1C]', 'f8[2C]', 'f8[2C]', 'f8[2C]', 'f8[2C]', 'f8', 'f8', 'f8[1C]', 'f8[1C]'),
+        ],
+        'extremes': [
+            ('c16[1C]', 'f8[1C]'),
         ],
         'extremes_real': [
             ('f8[1C]', 'f8[2C]'),
@@ -83,6 +92,9 @@ SIGNATURES = {
         ],
         'schedule_single': [
             ('f8[1C]', 'i1[1C]', 'f8', 'f8', 'f8'),
+        ],
+        'spectrum': [
+            ('c16[1C]', 'i8'),
         ],
         'to_complex': [
             ('f8[1C]',),

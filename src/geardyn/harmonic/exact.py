@@ -31,6 +31,18 @@ def root_grid(degree: int) -> int:
     return int(2 ** int(np.ceil(np.log2(max(256, 16 * int(degree))))))
 
 
+#: most entries of a :func:`grid_basis` matrix worth its product: beyond (about 31 harmonics)
+#: sampling by FFT is cheaper (a 2-DOF pair, AMD EPYC: 5.9 against 10.8 us at 30 harmonics,
+#: 20 against 13 us at 45)
+SAMPLE_MATRIX_MAX = 1 << 16
+
+
+def sampling_matrix(size: int, n_grid: int) -> np.ndarray | None:
+    """:func:`grid_basis` where sampling by its product is cheaper than an FFT
+    (:data:`SAMPLE_MATRIX_MAX`), else ``None`` (sample by ``irfft``)."""
+    return grid_basis(size, n_grid) if size * n_grid <= SAMPLE_MATRIX_MAX else None
+
+
 @lru_cache(maxsize=32)
 def grid_basis(size: int, n_grid: int) -> np.ndarray:
     """``B`` with ``real @ B`` the samples at ``t_j = 2 pi j / n_grid`` of real coefficients

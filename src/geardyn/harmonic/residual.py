@@ -352,19 +352,27 @@ class HBProblem:
 
     def _evaluate_single(self, A: np.ndarray, omega: float):
         """:meth:`evaluate` for one element with few harmonics: two kernel calls."""
+        kn = self._kn
         e = self.elements[0]
         X = np.array(self.split(A), dtype=float)
         P, dP = self._forcing_pair(omega)
-        R, JA, JW, starts, states = self._kn.evaluate_single(
-            X, e.coordinate, self._offsets[0], self._root_basis, self._kc[0], e.half_gap,
-            e.load, self._loadw[0], self._K, self._C, self._M,
-            float(self.basis.frequency(omega)), float(self.basis.subharmonic), P, dP)
+        common = (self._kc[0], e.half_gap, e.load, self._loadw[0], self._K, self._C, self._M,
+                  float(self.basis.frequency(omega)), float(self.basis.subharmonic), P, dP)
+        B = self._root_basis
+        if B is not None:  # u sampled by a matrix product: one call
+            R, JA, JW, starts, states = kn.evaluate_single(X, e.coordinate, self._offsets[0],
+                                                           B, *common)
+        else:  # by FFT: two calls
+            grid = self.root_grid
+            u, spec = kn.element_u_spectrum(X, e.coordinate, self._offsets[0], grid)
+            R, JA, JW, starts, states = kn.dense_single(X, u, np.fft.irfft(spec, grid),
+                                                        *common)
         return R, JA, JW, [ContactSegments(starts, states)]
 
     @cached_property
-    def _root_basis(self) -> np.ndarray:
-        """Sampling matrix of ``u`` on the root grid (:func:`exact.grid_basis`)."""
-        return exact.grid_basis(self._offsets[0].size, self.root_grid)
+    def _root_basis(self) -> np.ndarray | None:
+        """Sampling matrix of ``u`` on the root grid (:func:`exact.sampling_matrix`)."""
+        return exact.sampling_matrix(self._offsets[0].size, self.root_grid)
 
     def evaluate_structured(self, A: np.ndarray, omega: float):
         """Residual and a factorised Jacobian with ``solve`` (Woodbury, see ``linsolve``);

@@ -8,7 +8,7 @@ from functools import lru_cache
 import numpy as np
 
 from geardyn.harmonic.basis import HarmonicBasis, evaluate, samples, to_complex
-from geardyn.harmonic.exact import ContactSegments, contact_segments, grid_basis, root_grid
+from geardyn.harmonic.exact import ContactSegments, contact_segments, root_grid, sampling_matrix
 from geardyn.model.system import System
 from geardyn.status import Outcome, Status
 
@@ -249,5 +249,11 @@ def _extremes(real: np.ndarray) -> tuple[float, float]:
         return float(real[0]), float(real[0])
     real = real[: 2 * degree + 1]  # a trailing cosine without its sine: dropped, as before
     kn = kernels.select(degree)
-    lo, hi = kn.extremes_real(real, grid_basis(real.size, _extremes_grid(degree)))
+    n_grid = _extremes_grid(degree)
+    B = sampling_matrix(real.size, n_grid)
+    if B is not None:
+        lo, hi = kn.extremes_real(real, B)
+    else:
+        c = kn.to_complex(real)
+        lo, hi = kn.extremes(c, np.fft.irfft(kn.spectrum(c, n_grid), n_grid))
     return float(lo), float(hi)

@@ -68,9 +68,6 @@ jit.watch()  # a first run on a machine compiles; the CLI says so on a terminal
 #: ``contract`` (a multiply and an add may fuse into one FMA, rounded once)
 FMA = {"contract"}
 
-_EPS = EPS
-_TAYLOR_TOL = TAYLOR_TOL
-
 
 # ---- generator and per-state matrices ----------------------------------------------------------
 @njit(cache=True)
@@ -206,7 +203,7 @@ def taylor_degree(alpha):
     term = math.exp(alpha)
     for P in range(PMAX + 1):
         term *= alpha / (P + 1)
-        if term <= _TAYLOR_TOL:
+        if term <= TAYLOR_TOL:
             return P
     return PMAX
 
@@ -447,13 +444,13 @@ def _polish(a, j0, deg, lo, hi, qlo, qhi):
         t = 0.5 * (lo + hi)
     for _ in range(200):
         f, df, mag = _horner(a, j0, deg, t)
-        if abs(f) <= 4.0 * (deg + 1) * _EPS * mag:
+        if abs(f) <= 4.0 * (deg + 1) * EPS * mag:
             return t
         if f > 0.0:
             a_ = t
         else:
             b_ = t
-        if b_ - a_ <= 4.0 * _EPS * max(1.0, b_):
+        if b_ - a_ <= 4.0 * EPS * max(1.0, b_):
             return b_
         tn = t - f / df if df != 0.0 else 0.5 * (a_ + b_)
         if not (a_ < tn < b_):
@@ -1025,7 +1022,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
         if nonlin[e] != 0:
             any_nl = True
     test = any_nl
-    rnd = 64.0 * N * _EPS  # rounding margin of the test, per unit |y~| (and b)
+    rnd = 64.0 * N * EPS  # rounding margin of the test, per unit |y~| (and b)
     n_rec = rec_z.shape[1]
     n_poi = poi_z.shape[1]
     n_samp = samp_k.size
@@ -1181,7 +1178,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                     for kk in range(1, P + 1):
                         bk[kk] *= pw[kk]
                     b = gap[e]
-                    m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * _EPS * mag) + 32.0 * _EPS * b
+                    m = ctn[e] * (rho[slot] * ny + 32.0 * (N + P) * EPS * mag) + 32.0 * EPS * b
                     se = s[e]
                     nf = 2 if se == 0 else 1
                     for fn in range(nf):
@@ -1209,7 +1206,7 @@ def propagate(y, s, k0, th0, n_steps, want_dW, Y, eta, lyap, sysf, sysi, sysx, c
                 t_end = t_best if e_best >= 0 else 1.0
                 # samples inside (th, th + t_end w]
                 while ptr < samp_k.size and samp_k[ptr] == k and samp_th[ptr] > th \
-                        and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * _EPS):
+                        and (samp_th[ptr] - th) <= t_end * w * (1.0 + 4.0 * EPS):
                     rs = min(samp_th[ptr] - th, w) / h
                     _taylor_vectors(Mz, slot, P, n2, y, N, V)
                     _horner_vectors(V, P, n2, rs, zb)
