@@ -67,14 +67,12 @@ def use_code_model(model: str) -> bool:
     customize = getattr(cls, "_customize_tm_options", None)
     if customize is None or model == "default":
         return False
-    if getattr(customize, "code_model", None) is not None:
-        customize = customize.__wrapped__
+    customize = getattr(customize, "__wrapped__", customize)  # wrapped once, however often
 
     def with_model(self: Any, options: dict) -> None:
         customize(self, options)
         options["codemodel"] = model
 
-    with_model.code_model = model  # type: ignore[attr-defined]
     with_model.__wrapped__ = customize  # type: ignore[attr-defined]
     cls._customize_tm_options = with_model
     return True

@@ -403,7 +403,7 @@ class HBProblem:
         """Magnitude against which residuals are judged (forcing and linear forces)."""
         self._forcing_pair(omega)
         p_max = self._forcing_cache[3]
-        KA = self._klin_small @ np.asarray(A).reshape(self._shape)
+        KA = self._klin_small @ self.split(A)
         lin = float(np.maximum.reduce(np.abs(KA), axis=None)) if KA.size else 0.0
         return max(p_max, lin, 1e-300)
 
